@@ -1,0 +1,61 @@
+"""Tabular output for every command: format from the extension, CSV on stdout by default."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pandas as pd
+
+from gaitcli.errors import GaitUsageError
+from gaitcli.io.atomic import atomic_path
+
+TABLE_FORMATS = {".csv": "csv", ".jsonl": "jsonl", ".ndjson": "jsonl", ".parquet": "parquet"}
+
+
+def table_format(out: str | None) -> str:
+    """The output format for ``-o OUT`` (``None`` or ``-`` means CSV on stdout).
+
+    Raises
+    ------
+    GaitUsageError
+        For an unknown extension, or parquet without pyarrow.
+    """
+    if out is None or out == "-":
+        return "csv"
+    suffix = Path(out).suffix.lower()
+    fmt = TABLE_FORMATS.get(suffix)
+    if fmt is None:
+        raise GaitUsageError(
+            f"unknown output extension {suffix or '(none)'!r}; expected one of "
+            + ", ".join(sorted(TABLE_FORMATS)),
+            file=out,
+        )
+    if fmt == "parquet":
+        try:
+            import pyarrow  # noqa: F401
+        except ImportError:
+            raise GaitUsageError(
+                "writing .parquet needs pyarrow (pip install gaitcli[parquet]); use .csv or .jsonl",
+                file=out,
+            ) from None
+    return fmt
+
+
+def write_table(df: pd.DataFrame, out: str | None) -> None:
+    """Write ``df`` to ``out`` (atomically) or as CSV to stdout when ``out`` is None or ``-``.
+
+    Missing values are blank in CSV and ``null`` in JSON lines.
+    """
+    fmt = table_format(out)
+    if out is None or out == "-":
+        df.to_csv(sys.stdout, index=False, lineterminator="\n")
+        sys.stdout.flush()
+        return
+    with atomic_path(out) as tmp:
+        if fmt == "csv":
+            df.to_csv(tmp, index=False, lineterminator="\n")
+        elif fmt == "jsonl":
+            df.to_json(tmp, orient="records", lines=True, double_precision=10)
+        else:
+            df.to_parquet(tmp, index=False)

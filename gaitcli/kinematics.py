@@ -1,0 +1,284 @@
+"""Joint angles to the paper's planar two-link state, its derivative and the walking direction.
+
+Convention (paper Fig. 3, used everywhere in gaitcli)
+-----------------------------------------------------
+The leg is a planar two-link chain hanging from the hip in the sagittal plane:
+
+* ``q1 = hip_flexion - 90 deg``: thigh angle from the forward horizontal
+  (-90 deg = thigh vertical);
+* ``q2 = -knee_flexion``: shank angle relative to the thigh;
+* state ``x = (q1, q2)`` in radians, action ``u = dx/dt`` in rad/s;
+* foot relative to the hip: ``r1 = L1 cos q1 + L2 cos(q1 + q2)`` (forward) and
+  ``r2 = L1 sin q1 + L2 sin(q1 + q2)`` (up, negative below the hip).
+
+So the paper's comfort posture ``x* = (-90, -25) deg`` is hip 0 deg, knee 25 deg
+flexion.  Hip and knee flexion are positive as in MVNX ``jointAngle`` (ZXY
+decomposition, third component) and Plug-in Gait ``*HipAngles``/``*KneeAngles``
+(X component).  Degrees appear only at the edges (tables, plots).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.signal import savgol_filter
+
+from gaitcli.errors import GaitDataError
+from gaitcli.recording import CONTACT_LABELS, Recording
+
+#: MVNX joint labels of the hip and knee per side.
+JOINTS = {"left": ("jLeftHip", "jLeftKnee"), "right": ("jRightHip", "jRightKnee")}
+#: MVNX segment labels per side: thigh, shank, foot, toe.
+SEGMENTS = {
+    "left": ("LeftUpperLeg", "LeftLowerLeg", "LeftFoot", "LeftToe"),
+    "right": ("RightUpperLeg", "RightLowerLeg", "RightFoot", "RightToe"),
+}
+FLEXION = 2  # index of flexion/extension in an MVNX jointAngle triple
+
+#: Plausible flexion ranges in degrees; values outside suggest radians or a broken export.
+HIP_RANGE_DEG = (-60.0, 130.0)
+KNEE_RANGE_DEG = (-30.0, 160.0)
+
+
+@dataclass(frozen=True)
+class DerivativeFilter:
+    """Savitzky-Golay derivative used for ``u = dq/dt``.
+
+    Parameters
+    ----------
+    window_s : float, default=0.075
+        Window length in seconds (rounded to an odd number of frames, at least
+        ``order + 2``); 9 frames at 120 Hz.
+    order : int, default=3
+        Polynomial order.
+    """
+
+    window_s: float = 0.075
+    order: int = 3
+
+    def window_frames(self, rate_hz: float) -> int:
+        """The odd window length in frames for a sampling rate."""
+        n = max(int(round(self.window_s * rate_hz)), self.order + 2)
+        return n + 1 - n % 2
+
+    def derivative(self, q: np.ndarray, rate_hz: float) -> np.ndarray:
+        """``dq/dt`` along axis 0 (per second), edges by polynomial fit."""
+        n = self.window_frames(rate_hz)
+        if q.shape[0] < n:
+            return np.gradient(q, 1.0 / rate_hz, axis=0)
+        return savgol_filter(q, n, self.order, deriv=1, delta=1.0 / rate_hz, axis=0, mode="interp")
+
+
+@dataclass(frozen=True)
+class LegKinematics:
+    """One leg of one recording in the two-link representation.
+
+    Attributes
+    ----------
+    path, side : str
+    rate_hz : float
+    frame_index : ndarray of int (n,)
+    time_s : ndarray (n,)
+    hip_flex_deg, knee_flex_deg : ndarray (n,)
+        Flexion angles as in the file (positive = flexion).
+    x : ndarray (n, 2)
+        Two-link state (q1, q2) in radians.
+    u : ndarray (n, 2)
+        Action dx/dt in rad/s (Savitzky-Golay derivative).
+    foot_rel, toe_rel : ndarray (n, 2) or None
+        Foot (ankle) and toe position relative to the pelvis, projected on the
+        walking direction (forward) and vertical (up), in metres.
+    pelvis_fwd : ndarray (n,) or None
+        Pelvis position along the walking direction (metres; zero-based).
+    heel_contact, toe_contact : ndarray of bool (n,) or None
+        Foot contacts when the file has them.
+    link_lengths_m : tuple of float or None
+        Thigh and shank lengths from the segment point offsets, when known.
+    """
+
+    path: str
+    side: str
+    rate_hz: float
+    frame_index: np.ndarray
+    time_s: np.ndarray
+    hip_flex_deg: np.ndarray
+    knee_flex_deg: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    foot_rel: np.ndarray | None = None
+    toe_rel: np.ndarray | None = None
+    pelvis_fwd: np.ndarray | None = None
+    heel_contact: np.ndarray | None = None
+    toe_contact: np.ndarray | None = None
+    link_lengths_m: tuple[float, float] | None = None
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.x.shape[0])
+
+
+def two_link_state(hip_flex_deg: np.ndarray, knee_flex_deg: np.ndarray) -> np.ndarray:
+    """Flexion angles (degrees) to the two-link state ``x = (q1, q2)`` in radians."""
+    return np.deg2rad(np.column_stack([hip_flex_deg - 90.0, -knee_flex_deg]))
+
+
+def flexion_from_state(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Inverse of :func:`two_link_state`: (hip, knee) flexion in degrees."""
+    deg = np.rad2deg(x)
+    return deg[..., 0] + 90.0, -deg[..., 1]
+
+
+def foot_position(x: np.ndarray, lengths: tuple[float, float]) -> np.ndarray:
+    """Foot relative to the hip, ``r = (r1, r2)`` (paper Sec. 2.2), shape (n, 2)."""
+    L1, L2 = lengths
+    q1, q12 = x[..., 0], x[..., 0] + x[..., 1]
+    return np.stack([L1 * np.cos(q1) + L2 * np.cos(q12), L1 * np.sin(q1) + L2 * np.sin(q12)], axis=-1)
+
+
+def heading_from_quaternion(q: np.ndarray) -> np.ndarray:
+    """Unit forward vectors (n, 2) in the horizontal plane from segment quaternions (w, x, y, z).
+
+    The segment X axis is forward (Xsens convention); its horizontal projection
+    is returned, so the walking direction is found on a treadmill too, where the
+    pelvis barely moves.
+    """
+    w, x, y, z = (q[:, i] for i in range(4))
+    fx = 1.0 - 2.0 * (y * y + z * z)
+    fy = 2.0 * (x * y + w * z)
+    norm = np.hypot(fx, fy)
+    norm[norm == 0] = 1.0
+    return np.column_stack([fx / norm, fy / norm])
+
+
+def walking_direction(rec: Recording) -> np.ndarray | None:
+    """One horizontal unit vector: the mean pelvis heading, or None without orientation."""
+    ori = rec.orientations.get("Pelvis")
+    if ori is None or ori.shape[0] == 0:
+        return None
+    h = heading_from_quaternion(ori).mean(axis=0)
+    n = np.hypot(*h)
+    return h / n if n > 1e-9 else None
+
+
+def _link_lengths(rec: Recording, side: str) -> tuple[float, float] | None:
+    cap = side.capitalize()
+    pts = rec.meta.points
+    try:
+        knee = pts[f"{cap}UpperLeg"][f"j{cap}Knee"]
+        ankle = pts[f"{cap}LowerLeg"][f"j{cap}Ankle"]
+    except KeyError:
+        return None
+    L1, L2 = float(np.linalg.norm(knee)), float(np.linalg.norm(ankle))
+    return (L1, L2) if L1 > 0 and L2 > 0 else None
+
+
+def leg_kinematics(
+    rec: Recording, side: str, *, derivative: DerivativeFilter = DerivativeFilter()
+) -> LegKinematics:
+    """Turn a :class:`Recording` into the two-link kinematics of one leg.
+
+    Parameters
+    ----------
+    rec : Recording
+    side : {"left", "right"}
+    derivative : DerivativeFilter, optional
+        How ``u = dx/dt`` is computed.
+
+    Raises
+    ------
+    GaitDataError
+        The hip or knee joint is missing, the legs are frozen (an ``UpperBody``
+        configuration, all leg angles exactly 0), values are NaN/inf or outside
+        a plausible range in degrees (radians by mistake), or the frame rate is
+        not positive.
+    """
+    hip_j, knee_j = JOINTS[side]
+    if rec.joint_angles is None:
+        raise GaitDataError("no joint angles in this recording, expected jointAngle", file=rec.path)
+    missing = [j for j in (hip_j, knee_j) if j not in rec.meta.joints]
+    if missing:
+        raise GaitDataError(
+            f"no joint {missing[0]!r} in the joint list; expected the hip and knee joints",
+            file=rec.path,
+            where="joints",
+        )
+    if rec.n_frames == 0:
+        raise GaitDataError("no data frames; expected a recording of walking", file=rec.path)
+    hip = rec.joint_angle(hip_j)[:, FLEXION]
+    knee = rec.joint_angle(knee_j)[:, FLEXION]
+    _check_legs(rec, hip, knee, side)
+    x = two_link_state(hip, knee)
+    rate = rec.meta.frame_rate_hz
+    u = derivative.derivative(x, rate)
+    foot_rel = toe_rel = pelvis_fwd = None
+    direction = walking_direction(rec)
+    thigh, _, foot, toe = SEGMENTS[side]
+    if direction is not None and all(s in rec.positions for s in ("Pelvis", foot)):
+        pelvis = rec.positions["Pelvis"]
+
+        def project(p: np.ndarray) -> np.ndarray:
+            rel = p - pelvis
+            return np.column_stack([rel[:, :2] @ direction, rel[:, 2]])
+
+        foot_rel = project(rec.positions[foot])
+        if toe in rec.positions:
+            toe_rel = project(rec.positions[toe])
+        pelvis_fwd = pelvis[:, :2] @ direction
+        pelvis_fwd = pelvis_fwd - pelvis_fwd[0]
+    heel = toe_c = None
+    if rec.contacts is not None:
+        heel = rec.contacts.get(CONTACT_LABELS[(side, "heel")])
+        toe_c = rec.contacts.get(CONTACT_LABELS[(side, "toe")])
+    return LegKinematics(
+        path=rec.path,
+        side=side,
+        rate_hz=rate,
+        frame_index=rec.frame_index,
+        time_s=rec.time_s,
+        hip_flex_deg=hip,
+        knee_flex_deg=knee,
+        x=x,
+        u=u,
+        foot_rel=foot_rel,
+        toe_rel=toe_rel,
+        pelvis_fwd=pelvis_fwd,
+        heel_contact=heel,
+        toe_contact=toe_c,
+        link_lengths_m=_link_lengths(rec, side),
+    )
+
+
+def _check_legs(rec: Recording, hip: np.ndarray, knee: np.ndarray, side: str) -> None:
+    hip_j, knee_j = JOINTS[side]
+    for label, values in ((hip_j, hip), (knee_j, knee)):
+        bad = np.flatnonzero(~np.isfinite(values))
+        if bad.size:
+            raise GaitDataError(
+                f"flexion is {values[bad[0]]}, expected a finite angle in degrees",
+                file=rec.path,
+                where=f"frame {rec.frame_index[bad[0]]}: jointAngle {label}",
+            )
+    if not np.any(hip) and not np.any(knee):
+        config = rec.meta.configuration or "unknown"
+        raise GaitDataError(
+            f"every {side} hip and knee angle is exactly 0 (configuration {config!r}): the legs "
+            "were not tracked; expected a full-body or lower-body recording",
+            file=rec.path,
+            where=f"jointAngle {hip_j}/{knee_j}",
+        )
+    for label, values, (lo, hi) in ((hip_j, hip, HIP_RANGE_DEG), (knee_j, knee, KNEE_RANGE_DEG)):
+        if np.max(np.abs(values)) <= np.pi and np.ptp(values) > 0.2:
+            raise GaitDataError(
+                f"flexion spans only {np.min(values):.3g}..{np.max(values):.3g}; the angles look "
+                "like radians, expected degrees",
+                file=rec.path,
+                where=f"jointAngle {label}",
+            )
+        out = np.flatnonzero((values < lo) | (values > hi))
+        if out.size:
+            raise GaitDataError(
+                f"flexion {values[out[0]]:.1f} deg is outside the plausible range {lo:g}..{hi:g} deg",
+                file=rec.path,
+                where=f"frame {rec.frame_index[out[0]]}: jointAngle {label}",
+            )

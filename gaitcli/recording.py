@@ -1,0 +1,130 @@
+"""The :class:`Recording`: what every reader returns, before any interpretation.
+
+Shape convention: axis 0 is always the frame (time) axis.  Angles are in the
+file's units (degrees for MVNX and Plug-in Gait), positions in metres.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+#: Segments whose position and orientation gait analysis needs (MVNX labels).
+LEG_SEGMENTS: tuple[str, ...] = (
+    "Pelvis",
+    "RightUpperLeg",
+    "RightLowerLeg",
+    "RightFoot",
+    "RightToe",
+    "LeftUpperLeg",
+    "LeftLowerLeg",
+    "LeftFoot",
+    "LeftToe",
+)
+
+#: Foot-contact labels of MVN 2019 and later, by side and part.
+CONTACT_LABELS: dict[tuple[str, str], str] = {
+    ("left", "heel"): "LeftFoot_Heel",
+    ("left", "toe"): "LeftFoot_Toe",
+    ("right", "heel"): "RightFoot_Heel",
+    ("right", "toe"): "RightFoot_Toe",
+}
+
+SIDES: tuple[str, ...] = ("left", "right")
+
+
+@dataclass(frozen=True)
+class RecordingMeta:
+    """Metadata of one recording.
+
+    Attributes
+    ----------
+    source_format : str
+        ``"mvnx"`` or ``"c3d"``.
+    version : str
+        Format version (MVNX ``version`` attribute, e.g. ``"3"`` or ``"4"``).
+    frame_rate_hz : float
+        Sampling rate of the data frames.
+    subject_label : str
+        Label stored in the file (not the subject id rule of :mod:`gaitcli.dataset`).
+    configuration : str
+        Capture configuration (``"FullBody"``, ``"UpperBody"``, ...) or ``""``.
+    segments, joints : tuple of str
+        Labels in file order.
+    contact_labels : tuple of str or None
+        ``footContacts`` labels in value order, ``None`` when the file has none
+        (MVNX version 3).
+    points : dict
+        ``{segment: {point: (3,) offset}}`` in the segment frame (``pos_b`` in
+        v4, ``pos_s`` in v3).
+    app_version, app_build : str
+        Exporting software (MVN Studio version and build string).
+    notes : tuple of str
+        Plain-language remarks made while reading (e.g. "no footContacts").
+    """
+
+    source_format: str
+    version: str
+    frame_rate_hz: float
+    subject_label: str = ""
+    configuration: str = ""
+    segments: tuple[str, ...] = ()
+    joints: tuple[str, ...] = ()
+    contact_labels: tuple[str, ...] | None = None
+    points: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
+    app_version: str = ""
+    app_build: str = ""
+    notes: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class Recording:
+    """One trial: metadata plus per-frame arrays, exactly as read.
+
+    Attributes
+    ----------
+    path : str
+        File the recording came from.
+    meta : RecordingMeta
+    frame_index : ndarray of int, shape (n_frames,)
+        Frame numbers as stored in the file.
+    time_s : ndarray of float, shape (n_frames,)
+        ``frame_index / frame_rate_hz`` (the MVNX ``time`` attribute is rounded
+        to milliseconds and is not used).
+    joint_angles : ndarray, shape (n_frames, n_joints, 3) or None
+        MVNX ``jointAngle``: per joint (abduction/adduction, internal/external
+        rotation, flexion/extension) in degrees; hip and knee flexion positive.
+    positions : dict of str to ndarray (n_frames, 3)
+        Segment origin positions in metres (Z up), for the segments read.
+    orientations : dict of str to ndarray (n_frames, 4)
+        Segment orientation quaternions (w, x, y, z).
+    contacts : dict of str to ndarray of bool (n_frames,) or None
+        Foot contacts by label, ``None`` when the file has none.
+    """
+
+    path: str
+    meta: RecordingMeta
+    frame_index: np.ndarray
+    time_s: np.ndarray
+    joint_angles: np.ndarray | None
+    positions: dict[str, np.ndarray] = field(default_factory=dict)
+    orientations: dict[str, np.ndarray] = field(default_factory=dict)
+    contacts: dict[str, np.ndarray] | None = None
+
+    @property
+    def n_frames(self) -> int:
+        """Number of data frames."""
+        return int(self.frame_index.shape[0])
+
+    def joint_angle(self, joint: str) -> np.ndarray:
+        """Angles of one joint, shape (n_frames, 3), looked up by label.
+
+        Raises
+        ------
+        KeyError
+            If the recording has no joint with that label or no joint angles.
+        """
+        if self.joint_angles is None or joint not in self.meta.joints:
+            raise KeyError(joint)
+        return self.joint_angles[:, self.meta.joints.index(joint), :]
