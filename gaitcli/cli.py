@@ -8,6 +8,7 @@ progress and messages to stderr.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import sys
 from enum import Enum
@@ -19,7 +20,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from gaitcli import __version__
-from gaitcli.errors import GaitError, GaitUsageError
+from gaitcli.errors import GaitDataError, GaitError, GaitUsageError
 
 app = typer.Typer(
     name="gait",
@@ -169,6 +170,272 @@ def ingest(
     write_table(df, out)
     if failures:
         raise typer.Exit(1)
+
+
+EventsOpt = Annotated[str, typer.Option("--events", help="Event detector: auto (contacts if present, else zeni), contacts, zeni or height.")]
+OffsetOpt = Annotated[int, typer.Option("--event-offset", help="Constant offset added to every event, in frames.")]
+PhasesOpt = Annotated[str, typer.Option("--phases", help="Phase model: table2 (paper Table II), contacts (stance/swing) or equal:K.")]
+MinCycleOpt = Annotated[float, typer.Option("--min-cycle-s", help="Shortest accepted cycle, seconds.")]
+MaxCycleOpt = Annotated[float, typer.Option("--max-cycle-s", help="Longest accepted cycle, seconds.")]
+
+
+def cycle_options(events: str, offset: int, phases: str, min_s: float, max_s: float):
+    """Build the shared event/cycle/phase options, validating names."""
+    from gaitcli.cycles import CycleBounds
+    from gaitcli.events import EVENT_METHODS
+    from gaitcli.gaitcycle import CycleOptions
+    from gaitcli.phases import phase_model
+
+    if events not in EVENT_METHODS:
+        raise GaitUsageError(f"unknown --events {events!r}; expected one of {', '.join(EVENT_METHODS)}")
+    if not 0 < min_s < max_s:
+        raise GaitUsageError(f"cycle bounds {min_s:g}..{max_s:g} s; expected 0 < --min-cycle-s < --max-cycle-s")
+    return CycleOptions(events, offset, CycleBounds(min_s, max_s), phase_model(phases))
+
+
+def analyse_files(files, side: str, options, label: str):
+    """Read files and analyse each leg, reporting per-file errors and cycle-less legs."""
+    from gaitcli.gaitcycle import analyse_leg
+    from gaitcli.ingest import load_legs
+
+    def one(item):
+        analysed = [analyse_leg(item, leg, options) for leg in load_legs(item, side)]
+        for lc in analysed:
+            if not lc.accepted:
+                err.print(
+                    f"gait: {item.path}: {lc.leg.side}: no accepted gait cycles "
+                    f"(heel strikes found by {lc.events.method}: {lc.events.heel_strikes.size}; "
+                    f"candidate cycles: {len(lc.cycles)})",
+                    markup=False,
+                )
+        return analysed
+
+    results, failures = each_with_progress(files, label, one)
+    return [lc for per_file in results for lc in per_file], failures
+
+
+@app.command()
+@command
+def cycles(
+    inputs: Inputs,
+    out: Out = None,
+    side: SideOpt = Side.both,
+    manifest: ManifestOpt = None,
+    events: EventsOpt = "auto",
+    event_offset: OffsetOpt = 0,
+    phases: PhasesOpt = "table2",
+    min_cycle_s: MinCycleOpt = 0.6,
+    max_cycle_s: MaxCycleOpt = 2.5,
+) -> None:
+    """Find gait cycles and phases; one row per cycle with spatiotemporal parameters.
+
+    Cycles run from heel strike to the next heel strike of the same foot.
+    Rejected cycles are listed with accepted=False and the reason.  Cadence is
+    in steps per minute (120 / stride time).
+
+    Example: gait cycles sample_data/test -o cycles.csv
+    """
+    from gaitcli.dataset import resolve_inputs
+    from gaitcli.gaitcycle import cycles_table
+    from gaitcli.io.tables import table_format, write_table
+
+    table_format(out)
+    options = cycle_options(events, event_offset, phases, min_cycle_s, max_cycle_s)
+    legs, failures = analyse_files(resolve_inputs(inputs, manifest), side.value, options, "cycles")
+    write_table(cycles_table(legs), out)
+    if failures:
+        raise typer.Exit(1)
+
+
+def parse_rbf_range(text: str) -> tuple[int, ...]:
+    """``"10:50"`` -> (10, 20, 30, 40, 50); ``"10:50:5"`` -> step 5; ``"20"`` -> (20,)."""
+    try:
+        parts = [int(p) for p in text.split(":")]
+    except ValueError:
+        parts = []
+    if len(parts) == 1 and parts[0] >= 2:
+        return (parts[0],)
+    if len(parts) in (2, 3) and 2 <= parts[0] <= parts[1] and (len(parts) == 2 or parts[2] > 0):
+        step = parts[2] if len(parts) == 3 else 10
+        return tuple(range(parts[0], parts[1] + 1, step))
+    raise GaitUsageError(f"--rbf-step1 {text!r}; expected M, LOW:HIGH or LOW:HIGH:STEP (e.g. 10:50)")
+
+
+@app.command()
+@command
+def train(
+    inputs: Inputs,
+    out: Annotated[Path, typer.Option("-o", "--out", help="Model file to write (.gaitref).")],
+    manifest: ManifestOpt = None,
+    side: SideOpt = Side.both,
+    phases: PhasesOpt = "table2",
+    events: EventsOpt = "auto",
+    event_offset: OffsetOpt = 0,
+    rbf_step1: Annotated[str, typer.Option("--rbf-step1", help="Step-1 RBF counts tried by cross-validation: M, LOW:HIGH (step 10) or LOW:HIGH:STEP.")] = "10:50",
+    rbf_step2: Annotated[int, typer.Option("--rbf-step2", help="RBFs of the reference policy (Step 2).")] = 50,
+    cv_folds: Annotated[int, typer.Option("--cv-folds", help="Folds of whole cycles for choosing the Step-1 RBF count.")] = 3,
+    seed: Annotated[int, typer.Option("--seed", help="Seed of k-means and cross-validation (same seed, same model file).")] = 0,
+    min_cycle_s: MinCycleOpt = 0.6,
+    max_cycle_s: MaxCycleOpt = 2.5,
+) -> None:
+    """Learn the reference nullspace policy from healthy subjects (paper Algorithm 1).
+
+    Step 1 learns each subject's nullspace component per side and phase (Eq. 5),
+    Step 2 the shared policy (Eq. 7); the APD is calibrated by
+    leave-one-subject-out.  The model file is written atomically.
+
+    Example: gait train sample_data/reference -o model.gaitref
+    """
+    from gaitcli.dataset import resolve_inputs, sha256_file
+    from gaitcli.learning import Step1Options
+    from gaitcli.model import ReferenceModel
+    from gaitcli.samples import collect_samples
+
+    if rbf_step2 < 2 or cv_folds < 2:
+        raise GaitUsageError("--rbf-step2 and --cv-folds must be at least 2")
+    options = cycle_options(events, event_offset, phases, min_cycle_s, max_cycle_s)
+    step1 = Step1Options(n_rbf=parse_rbf_range(rbf_step1), cv_folds=cv_folds, seed=seed)
+    files = resolve_inputs(inputs, manifest)
+    legs, failures = analyse_files(files, side.value, options, "read")
+    if failures:
+        raise GaitDataError(f"{failures} training file(s) could not be read; fix or remove them")
+    samples = collect_samples(legs)
+    model = ReferenceModel(step1=step1, n_rbf_step2=rbf_step2, seed=seed, side=side.value, phases=phases, events=events)
+    provenance = [{"path": str(f.path), "subject": f.subject, "sha256": sha256_file(f.path)} for f in files]
+    with progress_bar(2, "train") as bar:
+        task = bar.add_task("Step 1", total=None)
+
+        def report(done, total, label):
+            bar.update(task, completed=done, total=total, description=label)
+
+        model.fit(samples, files=provenance, progress=report)
+    digest = model.save(out)
+    print_training_summary(model, out, digest)
+
+
+def print_training_summary(model, out: Path, digest: str) -> None:
+    """The end-of-training table on stderr."""
+    from rich.table import Table
+
+    diag = model.diagnostics()
+    table = Table(title=f"Reference model {out} (sha256 {digest[:12]})")
+    for col in ("subject", "side", "phase", "cycles", "samples", "M", "Step-1 NPE", "LOSO APD"):
+        table.add_column(col, justify="right" if col not in ("subject", "side") else "left")
+    loso = {(r["subject"], r["side"]): r["apd"] for r in model.loso_}
+    for row in diag["subsets"]:
+        apd = loso.get((row["subject"], row["side"])) if row["phase"] == 1 else None
+        table.add_row(row["subject"], row["side"], str(row["phase"]), str(row["n_cycles"]), str(row["n_samples"]),
+                      str(row["n_rbf"]), f"{row['npe']:.3g}", "" if apd is None else f"{apd:.3g}")
+    err.print(table)
+    s2 = diag["step2"]
+    cal = model.calibration_
+    err.print(
+        f"Step 2: rank {s2['rank']}/{s2['dim']}, condition {s2['cond']:.3g}, {s2['n_used']} samples "
+        f"({s2['n_dropped']} dropped); healthy APD threshold {cal.threshold:.3g} (exp(mean + "
+        f"{cal.z_threshold:g} SD) of log leave-one-subject-out APDs)",
+        markup=False,
+    )
+    if not s2["identifiable"]:
+        err.print(
+            "gait: warning: the pooled constraints vary too little to identify the policy everywhere "
+            "(paper Sec. 4.3.3); APD compares constrained policies and stays usable, UPE would not",
+            markup=False,
+        )
+
+
+class ScoreFormat(str, Enum):
+    table = "table"
+    json = "json"
+    csv = "csv"
+
+
+class ByOpt(str, Enum):
+    subject = "subject"
+    session = "session"
+    condition = "condition"
+    file = "file"
+
+
+@app.command()
+@command
+def score(
+    model_path: Annotated[Path, typer.Argument(metavar="MODEL", help="Reference model from gait train.")],
+    inputs: Inputs,
+    manifest: ManifestOpt = None,
+    subject: Annotated[Optional[str], typer.Option("--subject", help="Treat all inputs as this one subject.")] = None,
+    by: Annotated[ByOpt, typer.Option("--by", help="One result per subject, or per session, condition or file of each subject.")] = ByOpt.subject,
+    fmt: Annotated[Optional[ScoreFormat], typer.Option("--format", help="table (default on a terminal), json (JSON lines, default in a pipe) or csv.")] = None,
+    out: Out = None,
+    side: Annotated[Optional[Side], typer.Option("--side", help="Leg(s) to score; must be among the model's (default: the model's).")] = None,
+    seed: Annotated[int, typer.Option("--seed", help="Seed of Step 1 and the bootstrap.")] = 0,
+) -> None:
+    """Score subjects against a reference model by the approximate policy difference (APD, Algorithm 2).
+
+    For each phase the subject's nullspace component is learnt (Eq. 5), the
+    constraint estimated (Eq. 10) and the APD computed (Eq. 11), with a
+    bootstrap interval over cycles, a z value and a normal/abnormal label
+    against the model's healthy calibration, and the average-template
+    baselines for comparison.
+
+    Example: gait score model.gaitref patients/ --format json | gait report - --model model.gaitref -o r.html
+    """
+    from gaitcli.assess import load_model, model_cycle_options, score_legs, scores_to_rows
+    from gaitcli.dataset import resolve_inputs, sha256_file
+
+    fmt = fmt or (ScoreFormat.table if sys.stdout.isatty() and out is None else ScoreFormat.json)
+    if out is not None and out != "-" and fmt == ScoreFormat.table:
+        raise GaitUsageError("--format table prints to the terminal; use json or csv with -o")
+    model = load_model(model_path, side.value if side else None)
+    files = resolve_inputs(inputs, manifest)
+    if subject:
+        files = [dataclasses.replace(f, subject=subject) for f in files]
+    legs, failures = analyse_files(files, side.value if side else model.side, model_cycle_options(model), "read")
+    results = score_legs(model, legs, by=by.value, seed=seed)
+    if fmt == ScoreFormat.table:
+        print_score_table(results)
+    else:
+        emit_scores(scores_to_rows(results, model_sha256=sha256_file(model_path)), fmt.value, out)
+    if failures or not results:
+        raise typer.Exit(1)
+
+
+def emit_scores(rows: list[dict], fmt: str, out: str | None) -> None:
+    """JSON lines or CSV to stdout or to a file (atomically)."""
+    import json
+
+    from gaitcli.io.atomic import atomic_path
+
+    if fmt == "json":
+        text = "".join(json.dumps(r, allow_nan=False) + "\n" for r in rows)
+    else:
+        import pandas as pd
+
+        flat = [{k: (";".join(map(str, v)) if isinstance(v, list) else v) for k, v in r.items() if k != "baselines"}
+                | {f"baseline_{k}": v for k, v in r["baselines"].items()} for r in rows]
+        text = pd.DataFrame(flat).to_csv(index=False, lineterminator="\n")
+    if out is None or out == "-":
+        sys.stdout.write(text)
+        sys.stdout.flush()
+    else:
+        with atomic_path(out) as tmp:
+            tmp.write_text(text)
+
+
+def print_score_table(results) -> None:
+    """A people-readable table of scores on stdout."""
+    from rich.table import Table
+
+    console = Console(highlight=False)
+    table = Table(title="Approximate policy difference (APD) against the healthy reference")
+    for col in ("subject", "side", "group", "cycles", "APD", "95% CI", "z", "label", "per phase", "linear", "RBF net"):
+        table.add_column(col)
+    for r in results:
+        table.add_row(
+            r.subject, r.side, r.group, str(r.n_cycles), f"{r.apd:.3g}", f"{r.apd_ci[0]:.3g}-{r.apd_ci[1]:.3g}",
+            f"{r.z:+.1f}", r.label, " ".join(f"{v:.2g}" for v in r.apd_phase),
+            f"{r.baselines['linear']:.3g}", f"{r.baselines['rbf']:.3g}",
+        )
+    console.print(table)
 
 
 def main() -> None:

@@ -130,3 +130,14 @@ def resolve_inputs(inputs: Iterable[str | Path], manifest: str | Path | None = N
 def subject_from_path(path: Path) -> str:
     """The default subject id: the parent directory's name."""
     return path.resolve().parent.name
+
+
+def sha256_file(path: str | Path, chunk: int = 1 << 20) -> str:
+    """SHA-256 hex digest of a file, read in chunks."""
+    import hashlib
+
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(chunk), b""):
+            digest.update(block)
+    return digest.hexdigest()

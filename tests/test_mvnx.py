@@ -181,3 +181,9 @@ def test_real_v4_upper_body():
     assert all(v.all() for v in rec.contacts.values())
     legs = [rec.joint_angle(j) for j in ("jLeftHip", "jLeftKnee", "jRightHip", "jRightKnee")]
     assert all(not np.any(a) for a in legs)
+
+
+def test_empty_channel_text_is_an_error_not_a_shift(mvnx_factory):
+    path, _ = mvnx_factory(frame_hook=lambda i, b: b.update(jointAngle="") if i == 5 else None)
+    with pytest.raises(GaitDataError, match="frame 5: jointAngle: expected 66 numbers, found 0"):
+        read_mvnx(path)

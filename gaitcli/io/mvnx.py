@@ -40,7 +40,7 @@ DEFAULT_CHANNELS = tuple(CHANNELS)
 
 _PROLOG_BYTES = 1 << 16
 _COMMENT = re.compile(rb"<!--.*?-->", re.DOTALL)
-_CHUNK_FRAMES = 2048
+_CHUNK_FRAMES = 512
 
 
 def open_binary(path: str | Path) -> BinaryIO:
@@ -104,48 +104,54 @@ class _Prefixed(io.RawIOBase):
 
 @dataclass
 class _Channel:
-    """Accumulates one per-frame channel as text tokens, converted in chunks."""
+    """Collects one per-frame channel as raw text, converted to floats in chunks.
+
+    ``columns`` selects the values kept (e.g. only the leg segments of a
+    23-segment block); ``width`` is the number of values every frame must have.
+    """
 
     name: str
     width: int
-    tokens: list
+    columns: np.ndarray | None
+    texts: list
     arrays: list
 
-    def add(self, text: str | None, frame: int, path: str) -> None:
-        values = (text or "").split()
-        if len(values) != self.width:
-            raise GaitDataError(
-                f"expected {self.width} numbers, found {len(values)}",
-                file=path,
-                where=f"frame {frame}: {self.name}",
-            )
-        self.tokens.extend(values)
-
     def flush(self, frames: list[int], path: str) -> None:
-        if not self.tokens:
+        if not self.texts:
             return
         try:
-            arr = np.array(self.tokens, dtype=float)
+            arr = np.loadtxt(self.texts, dtype=float, ndmin=2, comments=None)
         except ValueError:
             arr = None
-            for i, frame in enumerate(frames):
-                chunk = self.tokens[i * self.width:(i + 1) * self.width]
-                try:
-                    np.array(chunk, dtype=float)
-                except ValueError:
-                    bad = next(t for t in chunk if not _is_float(t))
-                    raise GaitDataError(
-                        f"non-numeric value {bad[:20]!r}, expected a number",
-                        file=path,
-                        where=f"frame {frame}: {self.name}",
-                    ) from None
-        self.arrays.append(arr.reshape(-1, self.width))
-        self.tokens = []
+        if arr is None or arr.shape != (len(self.texts), self.width):
+            raise self._diagnose(frames, path)
+        self.arrays.append(arr if self.columns is None else arr[:, self.columns])
+        self.texts = []
+
+    def _diagnose(self, frames: list[int], path: str) -> GaitDataError:
+        """The one-line error about the first bad frame of the chunk."""
+        for text, frame in zip(self.texts, frames):
+            values = text.split()
+            if len(values) != self.width:
+                return GaitDataError(
+                    f"expected {self.width} numbers, found {len(values)}",
+                    file=path,
+                    where=f"frame {frame}: {self.name}",
+                )
+            bad = next((t for t in values if not _is_float(t)), None)
+            if bad is not None:
+                return GaitDataError(
+                    f"non-numeric value {bad[:20]!r}, expected a number",
+                    file=path,
+                    where=f"frame {frame}: {self.name}",
+                )
+        return GaitDataError("values could not be read as numbers", file=path, where=self.name)
 
     def result(self) -> np.ndarray:
-        if not self.arrays:
-            return np.empty((0, self.width))
-        return np.concatenate(self.arrays)
+        width = self.width if self.columns is None else self.columns.size
+        out = np.concatenate(self.arrays) if self.arrays else np.empty((0, width))
+        self.arrays = []
+        return out
 
 
 def _is_float(token: str) -> bool:
@@ -267,6 +273,7 @@ def read_mvnx(
     )
     info: dict | None = None
     chans: dict[str, _Channel] = {}
+    lookups: list[tuple[str, str]] = []
     frames: list[int] = []
     chunk_frames: list[int] = []
     seg_index: list[int] = []
@@ -277,12 +284,13 @@ def read_mvnx(
                 continue
             if info is None:
                 info = _parse_header(_root_of(elem), path_s)
+                seg_index = [info["segments"].index(s) for s in keep_segments if s in info["segments"]]
                 chans = {
-                    c: _Channel(c, _channel_width(c, info, path_s), [], [])
+                    c: _Channel(c, _channel_width(c, info, path_s), _columns(c, seg_index), [], [])
                     for c in wanted
                     if not (c == "footContacts" and info["contact_labels"] is None)
                 }
-                seg_index = [info["segments"].index(s) for s in keep_segments if s in info["segments"]]
+                lookups = [(c, _T + c) for c in chans]
             ftype = elem.get("type", "normal")
             if ftype in HEADER_FRAME_TYPES:
                 _release(elem)
@@ -302,21 +310,15 @@ def read_mvnx(
                     file=path_s,
                     where=f"frame {index}",
                 )
-            found = set()
-            for child in elem:
-                tag = child.tag
-                if isinstance(tag, str) and tag.startswith(_T):
-                    name = tag[len(_T):]
-                    if name in chans:
-                        chans[name].add(child.text, index, path_s)
-                        found.add(name)
-            missing = [c for c in chans if c not in found]
-            if missing:
-                raise GaitDataError(
-                    f"no <{missing[0]}> element, expected one in every frame",
-                    file=path_s,
-                    where=f"frame {index}",
-                )
+            for name, tag in lookups:
+                text = elem.findtext(tag)
+                if text is None:
+                    raise GaitDataError(
+                        f"no <{name}> element, expected one in every frame",
+                        file=path_s,
+                        where=f"frame {index}",
+                    )
+                chans[name].texts.append(text)
             frames.append(index)
             chunk_frames.append(index)
             if len(chunk_frames) >= _CHUNK_FRAMES:
@@ -343,7 +345,7 @@ def read_mvnx(
         raise GaitDataError("no <frame> elements found; expected an MVNX export", file=path_s)
     for ch in chans.values():
         ch.flush(chunk_frames, path_s)
-    return _build(path_s, info, frames, chans, keep_segments, seg_index)
+    return _build(path_s, info, frames, chans, keep_segments)
 
 
 def _short(exc: Exception) -> str:
@@ -369,6 +371,14 @@ def _root_of(elem: etree._Element) -> etree._Element:
     return elem
 
 
+def _columns(name: str, seg_index: list[int]) -> np.ndarray | None:
+    """Value columns of the kept segments for per-segment channels (None = all)."""
+    if name not in ("position", "orientation"):
+        return None
+    w = CHANNELS[name]
+    return np.array([i * w + j for i in seg_index for j in range(w)], dtype=np.intp)
+
+
 def _release(elem: etree._Element) -> None:
     """Free a processed frame and everything before it (constant memory)."""
     elem.clear(keep_tail=False)
@@ -378,7 +388,7 @@ def _release(elem: etree._Element) -> None:
             del parent[0]
 
 
-def _build(path, info, frames, chans, keep_segments, seg_index) -> Recording:
+def _build(path, info, frames, chans, keep_segments) -> Recording:
     notes = []
     contact_labels = info["contact_labels"]
     if contact_labels is None:
@@ -393,11 +403,11 @@ def _build(path, info, frames, chans, keep_segments, seg_index) -> Recording:
     positions: dict[str, np.ndarray] = {}
     orientations: dict[str, np.ndarray] = {}
     if "position" in chans:
-        pos = chans["position"].result().reshape(n, len(info["segments"]), 3)
-        positions = {s: pos[:, i, :].copy() for s, i in zip(names, seg_index)}
+        pos = chans["position"].result().reshape(n, len(names), 3)
+        positions = {s: pos[:, i, :].copy() for i, s in enumerate(names)}
     if "orientation" in chans:
-        ori = chans["orientation"].result().reshape(n, len(info["segments"]), 4)
-        orientations = {s: ori[:, i, :].copy() for s, i in zip(names, seg_index)}
+        ori = chans["orientation"].result().reshape(n, len(names), 4)
+        orientations = {s: ori[:, i, :].copy() for i, s in enumerate(names)}
     contacts = None
     if "footContacts" in chans:
         vals = chans["footContacts"].result()

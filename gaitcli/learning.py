@@ -1,0 +1,273 @@
+"""Algorithm 1 of the paper: Step 1 per subject and phase, Step 2 pooled.
+
+* :func:`fit_nullspace_component` learns ``u_ns`` of one subset ``D_{i,k}``
+  (Eq. 5) with the number of RBFs chosen by cross-validation over whole
+  cycles (Sec. 4.5.2);
+* :class:`NullspacePolicy` learns the shared policy ``pi`` from all the
+  Step-1 predictions in closed form (Eq. 7), scikit-learn style: parameters in
+  ``__init__``, learned attributes ending in ``_``.
+
+Both are also used by scoring (Algorithm 2 re-uses Step 1 for a new subject).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from gaitcli.nullspace import (
+    fit_step1,
+    policy_variance,
+    ridge_regression,
+    select_n_rbf,
+    solve_step2,
+    step2_normal_equations,
+)
+from gaitcli.rbf import RBFBasis, fit_basis
+
+
+@dataclass(frozen=True)
+class Step1Options:
+    """Hyperparameters of Step 1 (Eq. 5).
+
+    Parameters
+    ----------
+    n_rbf : tuple of int, default=(10, 20, 30, 40, 50)
+        Candidate numbers of RBFs (paper: 10 to 50); a single value skips the
+        cross-validation.
+    cv_folds : int, default=3
+        Folds of whole cycles for choosing M.
+    cv_stride : int, default=2
+        Every ``cv_stride``-th frame is used during cross-validation (frames
+        at 120 Hz are strongly correlated); the final fit uses every frame.
+    max_nfev : int, default=200
+        Levenberg-Marquardt evaluation budget per fit.
+    seed : int, default=0
+        k-means and fold seed.
+    """
+
+    n_rbf: tuple[int, ...] = (10, 20, 30, 40, 50)
+    cv_folds: int = 3
+    cv_stride: int = 2
+    max_nfev: int = 200
+    seed: int = 0
+
+
+@dataclass(frozen=True, eq=False)
+class NullspaceComponent:
+    """A learnt ``u_ns(x) = W beta(x)`` of one subset, with diagnostics.
+
+    Attributes
+    ----------
+    basis : RBFBasis
+    W : ndarray (d, M)
+    n_rbf : int
+        Chosen M.
+    cv_errors : dict of int to float
+        Mean held-out normalised projection error per candidate M (empty when
+        M was fixed).
+    npe : float
+        Normalised projection error on the subset itself.
+    v_ratio : float
+        ``mean |u_ns|^2 / mean |u|^2``; near 0 signals collapse toward ``v = 0``.
+    n_small : int
+        Samples whose ``|v|`` was clamped.
+    n_samples, n_cycles : int
+    status : int
+        Solver status (0 = evaluation budget reached).
+    """
+
+    basis: RBFBasis
+    W: np.ndarray
+    n_rbf: int
+    cv_errors: dict[int, float]
+    npe: float
+    v_ratio: float
+    n_small: int
+    n_samples: int
+    n_cycles: int
+    status: int
+
+    def predict(self, X: np.ndarray) -> np.ndarray:
+        """``u_ns`` at states X, shape (n, d)."""
+        return self.basis(X) @ self.W.T
+
+
+def fit_nullspace_component(
+    X: np.ndarray, U: np.ndarray, cycles: np.ndarray, options: Step1Options = Step1Options()
+) -> NullspaceComponent:
+    """Learn the nullspace component of one subset ``D_{i,k}`` (paper Eq. 5).
+
+    The optimisation starts from direct regression on ``u`` (Sec. 4.2.1) and
+    minimises Eq. (5) with the analytic Jacobian (:func:`gaitcli.nullspace.fit_step1`).
+    The number of RBFs is chosen by cross-validation over whole cycles on the
+    held-out normalised projection error (:func:`gaitcli.nullspace.select_n_rbf`).
+
+    Parameters
+    ----------
+    X, U : ndarray (n, d)
+    cycles : ndarray of int (n,)
+        Cycle id of each sample.
+    options : Step1Options
+    """
+    n = X.shape[0]
+    n_cycles = int(np.unique(cycles).size)
+    candidates = [m for m in options.n_rbf if m <= max(n // 4, 1)] or [min(options.n_rbf)]
+    fit_kw = {"max_nfev": options.max_nfev}
+    cv_errors: dict[int, float] = {}
+    if len(candidates) > 1 and n_cycles >= 2:
+        sub = np.zeros(n, bool)
+        sub[:: max(options.cv_stride, 1)] = True
+        best, table = select_n_rbf(
+            X[sub], U[sub], cycles[sub], candidates, n_folds=options.cv_folds, seed=options.seed,
+            fit_options=fit_kw,
+        )
+        cv_errors = {m: float(v.mean()) for m, v in table.items()}
+    else:
+        best = candidates[0]
+    basis = fit_basis(X, best, seed=options.seed)
+    res = fit_step1(basis(X), U, **fit_kw)
+    V = basis(X) @ res.W.T
+    u2 = float(np.mean(np.einsum("nd,nd->n", U, U)))
+    v2 = float(np.mean(np.einsum("nd,nd->n", V, V)))
+    return NullspaceComponent(
+        basis=basis,
+        W=res.W,
+        n_rbf=basis.n_centres,
+        cv_errors=cv_errors,
+        npe=res.npe,
+        v_ratio=v2 / u2 if u2 > 0 else float("nan"),
+        n_small=res.n_small,
+        n_samples=n,
+        n_cycles=n_cycles,
+        status=res.status,
+    )
+
+
+@dataclass
+class NullspacePolicy:
+    """The shared nullspace policy ``pi(x) = W beta(x)`` of Eq. (7).
+
+    Parameters
+    ----------
+    n_rbf : int, default=50
+        Number of RBFs of the policy (paper: 50).
+    rel_reg : float, default=1e-6
+        Tikhonov strength relative to the mean eigenvalue of the normal
+        matrix (independent of the number of samples; see
+        :func:`gaitcli.nullspace.solve_step2`).
+    rel_v_min : float, default=1e-3
+        Samples with ``|u_ns| < rel_v_min * RMS|u_ns|`` have no reliable
+        direction and are dropped.
+    seed : int, default=0
+
+    Attributes
+    ----------
+    basis_ : RBFBasis
+    W_ : ndarray (d, M)
+    v_min_ : float
+    G_, h_ : ndarray
+        Summed normal equations (kept so a subject's share can be removed
+        for leave-one-subject-out calibration).
+    rank_ : int
+    cond_ : float
+    n_used_, n_dropped_ : int
+    sigma2_ : float
+        Total (population) variance of ``pi`` over the training states; the
+        normaliser of UPE (Eq. 8) and APD (Eq. 11).
+    """
+
+    n_rbf: int = 50
+    rel_reg: float = 1e-6
+    rel_v_min: float = 1e-3
+    seed: int = 0
+    basis_: RBFBasis | None = field(default=None, init=False, repr=False)
+
+    def fit(self, X: np.ndarray, V: np.ndarray, groups: np.ndarray | None = None) -> "NullspacePolicy":
+        """Learn ``pi`` from pooled states ``X`` and Step-1 predictions ``V`` (Algorithm 1, lines 6-7).
+
+        Parameters
+        ----------
+        X, V : ndarray (n, d)
+        groups : ndarray (n,), optional
+            A label per sample (e.g. subject index); the normal equations of
+            each group are kept in ``group_normal_`` for :meth:`without`.
+        """
+        self.basis_ = fit_basis(X, self.n_rbf, seed=self.seed)
+        Phi = self.basis_(X)
+        self.v_min_ = self.rel_v_min * float(np.sqrt(np.mean(np.einsum("nd,nd->n", V, V))))
+        self.d_ = X.shape[1]
+        self.group_normal_ = {}
+        if groups is None:
+            groups = np.zeros(X.shape[0], int)
+        G = h = None
+        n_used = 0
+        for g in np.unique(groups):
+            m = groups == g
+            Gg, hg, ng, _ = step2_normal_equations(Phi[m], V[m], self.v_min_)
+            self.group_normal_[int(g)] = (Gg, hg, ng)
+            G = Gg if G is None else G + Gg
+            h = hg if h is None else h + hg
+            n_used += ng
+        self.G_, self.h_ = G, h
+        self.n_used_, self.n_dropped_ = n_used, X.shape[0] - n_used
+        self._solve(G, h)
+        self.sigma2_ = policy_variance(self.predict(X))
+        return self
+
+    def _solve(self, G: np.ndarray, h: np.ndarray) -> None:
+        res = solve_step2(G, h, d=self.d_, rel_reg=self.rel_reg)
+        self.W_, self.rank_, self.cond_ = res.W, res.rank, res.cond
+
+    def without(self, group: int) -> "NullspacePolicy":
+        """The policy re-solved without one group's share of the normal equations.
+
+        Step 1 fits and the basis are unchanged (they do not depend on the
+        other subjects), so leave-one-subject-out needs only this re-solve.
+        """
+        Gg, hg, _ = self.group_normal_[group]
+        other = NullspacePolicy(self.n_rbf, self.rel_reg, self.rel_v_min, self.seed)
+        other.basis_, other.v_min_, other.d_ = self.basis_, self.v_min_, self.d_
+        other.group_normal_ = {}
+        other._solve(self.G_ - Gg, self.h_ - hg)
+        other.sigma2_ = self.sigma2_
+        return other
+
+    def predict(self, X: np.ndarray) -> np.ndarray:
+        """``pi(x)`` at states X, shape (n, d)."""
+        if self.basis_ is None:
+            raise RuntimeError("NullspacePolicy is not fitted; call fit first")
+        return self.basis_(X) @ self.W_.T
+
+
+@dataclass
+class LinearTemplate:
+    """Eq. (3) baseline, linear regression ``u ~ B [x, 1]`` (the "average template")."""
+
+    ridge: float = 1e-8
+
+    def fit(self, X: np.ndarray, U: np.ndarray) -> "LinearTemplate":
+        Z = np.column_stack([X, np.ones(X.shape[0])])
+        self.B_ = ridge_regression(Z, U, self.ridge)
+        return self
+
+    def predict(self, X: np.ndarray) -> np.ndarray:
+        return np.column_stack([X, np.ones(X.shape[0])]) @ self.B_.T
+
+
+@dataclass
+class RBFTemplate:
+    """Eq. (3) baseline, an RBF network fitted directly to ``u`` (the "average template")."""
+
+    n_rbf: int = 50
+    ridge: float = 1e-8
+    seed: int = 0
+
+    def fit(self, X: np.ndarray, U: np.ndarray) -> "RBFTemplate":
+        self.basis_ = fit_basis(X, self.n_rbf, seed=self.seed)
+        self.W_ = ridge_regression(self.basis_(X), U, self.ridge)
+        return self
+
+    def predict(self, X: np.ndarray) -> np.ndarray:
+        return self.basis_(X) @ self.W_.T

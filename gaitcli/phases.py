@@ -1,0 +1,156 @@
+"""Phase models: which walking phase k each frame of a gait cycle belongs to.
+
+Step 1 of the method (paper Algorithm 1) needs the data split into subsets in
+which the constraint ``A_k`` is consistent; the paper uses walking phases.
+Every model here answers ``boundaries(leg, cycle)``: the row indices where
+phases 2..K start inside the cycle.  Phase labels are 1..K; 0 marks frames
+outside accepted cycles.
+
+* :class:`TableIIPhases` (``table2``): the paper's three phases (Sec. 3.3,
+  Table II), computed on the two-link foot position ``r = (r1, r2)`` from the
+  joint angles and the thigh/shank lengths:
+
+  1. from heel strike until ``r1 < -0.8 r1^0`` (``r1^0``: r1 at heel strike);
+  2. until the knee reaches maximum flexion (minimum of ``x2 = q2``);
+  3. until the foot height returns below its height at heel strike, which is
+     the next heel strike: the cycle's end.
+
+* :class:`ContactPhases` (``contacts``): stance (heel strike to toe-off) and
+  swing (toe-off to the next heel strike).
+* :class:`EqualPhases` (``equal:K``): K phases of equal duration.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from gaitcli.cycles import Cycle
+from gaitcli.errors import GaitUsageError
+from gaitcli.events import DEFAULT_LINKS_M
+from gaitcli.kinematics import LegKinematics, foot_position
+
+
+class PhaseError(ValueError):
+    """A cycle's phase boundaries cannot be found (the cycle is then rejected)."""
+
+
+@dataclass(frozen=True)
+class TableIIPhases:
+    """The paper's three-phase model (Sec. 3.3, Table II)."""
+
+    n_phases = 3
+    spec = "table2"
+
+    def boundaries(self, leg: LegKinematics, cycle: Cycle) -> list[int]:
+        lengths = leg.link_lengths_m or DEFAULT_LINKS_M
+        seg = slice(cycle.start, cycle.end)
+        r1 = foot_position(leg.x[seg], lengths)[:, 0]
+        below = np.flatnonzero(r1[1:] < -0.8 * r1[0]) + 1
+        if r1[0] <= 0 or below.size == 0:
+            raise PhaseError("phase 1 end (r1 < -0.8 r1 at heel strike) not reached")
+        b1 = int(below[0])
+        q2 = leg.x[seg, 1]
+        b2 = b1 + int(np.argmin(q2[b1:]))
+        if b2 <= b1 or b2 >= cycle.end - cycle.start - 1:
+            raise PhaseError("no knee flexion maximum between phase 1 end and the next heel strike")
+        return [cycle.start + b1, cycle.start + b2]
+
+
+@dataclass(frozen=True)
+class ContactPhases:
+    """Stance (heel strike to toe-off) and swing (toe-off to next heel strike)."""
+
+    n_phases = 2
+    spec = "contacts"
+
+    def boundaries(self, leg: LegKinematics, cycle: Cycle) -> list[int]:
+        if cycle.toe_off is None:
+            raise PhaseError("no toe-off in this cycle")
+        return [cycle.toe_off]
+
+
+@dataclass(frozen=True)
+class EqualPhases:
+    """K phases of equal duration (by percent of cycle)."""
+
+    k: int = 3
+
+    @property
+    def n_phases(self) -> int:
+        return self.k
+
+    @property
+    def spec(self) -> str:
+        return f"equal:{self.k}"
+
+    def boundaries(self, leg: LegKinematics, cycle: Cycle) -> list[int]:
+        n = cycle.end - cycle.start
+        return [cycle.start + int(round(n * j / self.k)) for j in range(1, self.k)]
+
+
+PhaseModel = TableIIPhases | ContactPhases | EqualPhases
+
+
+def phase_model(spec: str) -> PhaseModel:
+    """Build a phase model from its name: ``table2``, ``contacts`` or ``equal:K``.
+
+    Raises
+    ------
+    GaitUsageError
+        For an unknown name or a bad K.
+    """
+    if spec == "table2":
+        return TableIIPhases()
+    if spec == "contacts":
+        return ContactPhases()
+    if spec.startswith("equal:"):
+        try:
+            k = int(spec.split(":", 1)[1])
+        except ValueError:
+            k = 0
+        if k >= 1:
+            return EqualPhases(k)
+    raise GaitUsageError(f"unknown phase model {spec!r}; expected table2, contacts or equal:K (K >= 1)")
+
+
+@dataclass(frozen=True)
+class PhasedCycle:
+    """An accepted cycle with its phase start rows (``starts[0] == cycle.start``)."""
+
+    cycle: Cycle
+    starts: tuple[int, ...]
+
+
+def assign_phases(
+    leg: LegKinematics, cycles: list[Cycle], model: PhaseModel
+) -> tuple[np.ndarray, list[Cycle], list[PhasedCycle]]:
+    """Label every frame with its phase.
+
+    Returns
+    -------
+    labels : ndarray of int (n_frames,)
+        Phase 1..K inside accepted cycles, 0 elsewhere.
+    cycles : list of Cycle
+        The input cycles; those whose boundaries could not be found are now
+        rejected with the reason.
+    phased : list of PhasedCycle
+        The accepted cycles with their phase start rows.
+    """
+    labels = np.zeros(leg.n_frames, dtype=np.int8)
+    out, phased = [], []
+    for cycle in cycles:
+        if cycle.accepted:
+            try:
+                inner = model.boundaries(leg, cycle)
+            except PhaseError as exc:
+                cycle = replace(cycle, accepted=False, reason=str(exc))
+            else:
+                starts = (cycle.start, *inner)
+                edges = (*starts, cycle.end)
+                for k in range(len(starts)):
+                    labels[edges[k]:edges[k + 1]] = k + 1
+                phased.append(PhasedCycle(cycle, starts))
+        out.append(cycle)
+    return labels, out, phased

@@ -1,0 +1,129 @@
+"""Labelled cycles to the (x, u) samples that learning and scoring use.
+
+The data flow's ``cycles and phases -> (x, u) samples`` step: every frame of
+an accepted cycle becomes one sample with its subject, side, phase k and a
+globally unique cycle id (cross-validation and the bootstrap resample whole
+cycles, never frames).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from gaitcli.gaitcycle import LegCycles
+
+
+@dataclass(frozen=True)
+class Samples:
+    """State-action samples of one or more subjects.
+
+    Attributes
+    ----------
+    X, U : ndarray (n, 2)
+        Two-link state (rad) and action (rad/s).
+    subject : ndarray of int (n,)
+        Index into :attr:`subjects`.
+    side : ndarray of str (n,)
+        ``"left"`` / ``"right"``.
+    phase : ndarray of int (n,)
+        Phase 1..K.
+    cycle : ndarray of int (n,)
+        Cycle id, unique over the whole sample set.
+    subjects : tuple of str
+    """
+
+    X: np.ndarray
+    U: np.ndarray
+    subject: np.ndarray
+    side: np.ndarray
+    phase: np.ndarray
+    cycle: np.ndarray
+    subjects: tuple[str, ...]
+
+    @property
+    def n(self) -> int:
+        return int(self.X.shape[0])
+
+    def select(self, mask: np.ndarray) -> "Samples":
+        """The samples where ``mask`` is true."""
+        return Samples(self.X[mask], self.U[mask], self.subject[mask], self.side[mask], self.phase[mask],
+                       self.cycle[mask], self.subjects)
+
+    def groups(self) -> list[tuple[str, str, int]]:
+        """The (subject, side, phase) subsets present, sorted (paper's D_{i,k})."""
+        keys = {(self.subjects[s], str(side), int(k)) for s, side, k in zip(self.subject, self.side, self.phase)}
+        return sorted(keys)
+
+    def subset(self, subject: str, side: str, phase: int) -> "Samples":
+        """One (subject, side, phase) subset."""
+        s = self.subjects.index(subject)
+        return self.select((self.subject == s) & (self.side == side) & (self.phase == phase))
+
+    def n_cycles(self) -> int:
+        return int(np.unique(self.cycle).size)
+
+
+def collect_samples(legs: list[LegCycles]) -> Samples:
+    """Samples of every frame inside an accepted, phase-labelled cycle.
+
+    Subjects are ordered by name; cycle ids count up in input order.
+    """
+    subjects = tuple(sorted({lc.item.subject for lc in legs}))
+    parts: dict[str, list] = {k: [] for k in ("X", "U", "subject", "side", "phase", "cycle")}
+    next_id = 0
+    for lc in legs:
+        for pc in lc.phased:
+            sl = pc.cycle.frames
+            n = sl.stop - sl.start
+            parts["X"].append(lc.leg.x[sl])
+            parts["U"].append(lc.leg.u[sl])
+            parts["subject"].append(np.full(n, subjects.index(lc.item.subject)))
+            parts["side"].append(np.full(n, lc.leg.side))
+            parts["phase"].append(lc.labels[sl].astype(int))
+            parts["cycle"].append(np.full(n, next_id))
+            next_id += 1
+    if next_id == 0:
+        return Samples(np.empty((0, 2)), np.empty((0, 2)), np.empty(0, int), np.empty(0, "<U5"),
+                       np.empty(0, int), np.empty(0, int), subjects)
+    return Samples(
+        np.concatenate(parts["X"]),
+        np.concatenate(parts["U"]),
+        np.concatenate(parts["subject"]),
+        np.concatenate(parts["side"]),
+        np.concatenate(parts["phase"]),
+        np.concatenate(parts["cycle"]),
+        subjects,
+    )
+
+
+def cycle_curves(samples: Samples, n_points: int = 101) -> tuple[np.ndarray, np.ndarray]:
+    """Hip and knee flexion of every cycle over the normalised cycle (0-100 %).
+
+    Returns
+    -------
+    curves : ndarray (n_cycles, n_points, 2)
+        Hip and knee flexion in degrees, linearly interpolated.
+    phase_starts_pct : ndarray (n_cycles, K)
+        Where each phase starts, in percent of the cycle (phase 1 at 0).
+    """
+    from gaitcli.kinematics import flexion_from_state
+
+    ids = np.unique(samples.cycle)
+    n_phases = int(samples.phase.max()) if samples.n else 0
+    curves = np.empty((ids.size, n_points, 2))
+    starts = np.full((ids.size, n_phases), np.nan)
+    grid = np.linspace(0.0, 1.0, n_points)
+    for i, c in enumerate(ids):
+        m = samples.cycle == c
+        hip, knee = flexion_from_state(samples.X[m])
+        s = np.linspace(0.0, 1.0, hip.size)
+        curves[i, :, 0] = np.interp(grid, s, hip)
+        curves[i, :, 1] = np.interp(grid, s, knee)
+        ph = samples.phase[m]
+        for k in range(1, n_phases + 1):
+            hit = np.flatnonzero(ph == k)
+            if hit.size:
+                starts[i, k - 1] = 100.0 * hit[0] / ph.size
+    return curves, starts
