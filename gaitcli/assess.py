@@ -42,8 +42,13 @@ def load_model(path: str | Path, side: str | None = None) -> ReferenceModel:
 
 
 def model_cycle_options(model: ReferenceModel) -> CycleOptions:
-    """The event detector and phase model the reference was trained with."""
-    return CycleOptions(events=model.events, bounds=CycleBounds(), phases=phase_model(model.phases))
+    """The event detector, offset, cycle bounds and phase model the reference was trained with."""
+    return CycleOptions(
+        events=model.events,
+        offset_frames=model.event_offset,
+        bounds=CycleBounds(model.min_cycle_s, model.max_cycle_s),
+        phases=phase_model(model.phases),
+    )
 
 
 def _group_key(lc: LegCycles, by: str) -> str:
@@ -69,7 +74,7 @@ def score_legs(model: ReferenceModel, legs: list[LegCycles], *, by: str = "subje
     results = []
     for (subject, side, group), members in sorted(groups.items()):
         samples = collect_samples(members)
-        files = tuple(sorted({str(lc.item.path) for lc in members}))
+        files = tuple(sorted({str(lc.item.path.resolve()) for lc in members}))
         label = f"subject {subject!r} {side}" + (f" {by} {group!r}" if group else "")
         if samples.n == 0:
             raise GaitDataError(f"{label}: no accepted gait cycles to score", file=files[0] if files else None)

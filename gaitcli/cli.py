@@ -130,7 +130,7 @@ def main_callback(
         raise typer.Exit(0)
 
 
-Inputs = Annotated[list[Path], typer.Argument(help="Recordings (.mvnx, .mvnx.gz) or directories searched recursively.")]
+Inputs = Annotated[Optional[list[Path]], typer.Argument(help="Recordings (.mvnx, .mvnx.gz, .c3d) or directories searched recursively; may be omitted with --manifest.")]
 Out = Annotated[Optional[str], typer.Option("-o", "--out", help="Output file; format from the extension (.csv, .jsonl, .parquet). Default: CSV on stdout.")]
 ManifestOpt = Annotated[Optional[Path], typer.Option("--manifest", help="CSV with columns path,subject[,group,session,condition]; its subject wins over the folder name.")]
 SideOpt = Annotated[Side, typer.Option("--side", help="Which leg(s).")]
@@ -139,7 +139,7 @@ SideOpt = Annotated[Side, typer.Option("--side", help="Which leg(s).")]
 @app.command()
 @command
 def ingest(
-    inputs: Inputs,
+    inputs: Inputs = None,
     out: Out = None,
     side: SideOpt = Side.both,
     manifest: ManifestOpt = None,
@@ -172,7 +172,7 @@ def ingest(
         raise typer.Exit(1)
 
 
-EventsOpt = Annotated[str, typer.Option("--events", help="Event detector: auto (contacts if present, else zeni), contacts, zeni or height.")]
+EventsOpt = Annotated[str, typer.Option("--events", help="Event detector: auto (file events, else force plates, else contacts, else zeni, else height), file, forceplate, contacts, zeni or height.")]
 OffsetOpt = Annotated[int, typer.Option("--event-offset", help="Constant offset added to every event, in frames.")]
 PhasesOpt = Annotated[str, typer.Option("--phases", help="Phase model: table2 (paper Table II), contacts (stance/swing) or equal:K.")]
 MinCycleOpt = Annotated[float, typer.Option("--min-cycle-s", help="Shortest accepted cycle, seconds.")]
@@ -217,7 +217,7 @@ def analyse_files(files, side: str, options, label: str):
 @app.command()
 @command
 def cycles(
-    inputs: Inputs,
+    inputs: Inputs = None,
     out: Out = None,
     side: SideOpt = Side.both,
     manifest: ManifestOpt = None,
@@ -247,6 +247,65 @@ def cycles(
         raise typer.Exit(1)
 
 
+class PolicyOpt(str, Enum):
+    linear = "linear"
+    limit_cycle = "limit-cycle"
+    sinusoid = "sinusoid"
+
+
+class ConstraintOpt(str, Enum):
+    joint = "joint"
+    end_effector = "end-effector"
+
+
+def parse_list(text: str | None, kind, name: str) -> list | None:
+    """Comma-separated values, or None."""
+    if text is None:
+        return None
+    try:
+        return [kind(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise GaitUsageError(f"{name} {text!r}; expected comma-separated values") from None
+
+
+@app.command()
+@command
+def simulate(
+    outdir: Annotated[Path, typer.Argument(help="Output folder; trials go to OUTDIR/<subject>/<trial>.mvnx.")],
+    subjects: Annotated[Optional[str], typer.Option("--subjects", help="Comma-separated subject names of Table VI (S1..S7); default all seven.")] = None,
+    cadences: Annotated[str, typer.Option("--cadences", help="Comma-separated cadences, steps per minute.")] = "93,106,119,129,140",
+    cycles: Annotated[int, typer.Option("--cycles", help="Gait cycles per trial.")] = 20,
+    policy: Annotated[PolicyOpt, typer.Option("--policy", help="Nullspace policy: linear (healthy), limit-cycle, sinusoid (abnormal).")] = PolicyOpt.linear,
+    constraints: Annotated[ConstraintOpt, typer.Option("--constraints", help="Constraint type of the phases.")] = ConstraintOpt.joint,
+    slope: Annotated[float, typer.Option("--slope", help="Slope of end-effector constraints, degrees.")] = 0.0,
+    no_contacts: Annotated[bool, typer.Option("--no-contacts", help="Omit footContacts, as MVNX v3 exports do.")] = False,
+    noise: Annotated[float, typer.Option("--noise", help="Measurement noise SD on angles, degrees.")] = 0.0,
+    gz: Annotated[bool, typer.Option("--gz", help="Write .mvnx.gz.")] = False,
+    seed: Annotated[int, typer.Option("--seed", help="Random seed (same seed, same bytes).")] = 0,
+) -> None:
+    """Simulate two-link walkers (paper Eqs. 1-2, Table II) and write MVNX with ground truth.
+
+    Each trial is written as OUTDIR/<subject>/<subject>_c<cadence>.mvnx with a
+    .truth.json beside it (true policy, constraints, phases, heel strikes).
+
+    Example: gait simulate sim/ --subjects S1,S2,S3 --cycles 10 --policy linear
+    """
+    from gaitcli.simulate import simulate_dataset
+
+    names = parse_list(subjects, str, "--subjects")
+    cad = parse_list(cadences, float, "--cadences")
+    if cycles < 1 or not cad:
+        raise GaitUsageError("--cycles must be at least 1 and --cadences non-empty")
+    with progress_bar(2, "simulate") as bar:
+        task = bar.add_task("simulate", total=None)
+        paths = simulate_dataset(
+            outdir, subjects=names, cadences=tuple(cad), n_cycles=cycles, policy=policy.value,
+            constraints=constraints.value, slope_deg=slope, contacts=not no_contacts, noise_sd=noise,
+            seed=seed, gz=gz, progress=lambda done, total: bar.update(task, completed=done, total=total),
+        )
+    err.print(f"gait: wrote {len(paths)} trials under {outdir}", markup=False)
+
+
 def parse_rbf_range(text: str) -> tuple[int, ...]:
     """``"10:50"`` -> (10, 20, 30, 40, 50); ``"10:50:5"`` -> step 5; ``"20"`` -> (20,)."""
     try:
@@ -264,8 +323,8 @@ def parse_rbf_range(text: str) -> tuple[int, ...]:
 @app.command()
 @command
 def train(
-    inputs: Inputs,
     out: Annotated[Path, typer.Option("-o", "--out", help="Model file to write (.gaitref).")],
+    inputs: Inputs = None,
     manifest: ManifestOpt = None,
     side: SideOpt = Side.both,
     phases: PhasesOpt = "table2",
@@ -300,7 +359,8 @@ def train(
     if failures:
         raise GaitDataError(f"{failures} training file(s) could not be read; fix or remove them")
     samples = collect_samples(legs)
-    model = ReferenceModel(step1=step1, n_rbf_step2=rbf_step2, seed=seed, side=side.value, phases=phases, events=events)
+    model = ReferenceModel(step1=step1, n_rbf_step2=rbf_step2, seed=seed, side=side.value, phases=phases,
+                           events=events, event_offset=event_offset, min_cycle_s=min_cycle_s, max_cycle_s=max_cycle_s)
     provenance = [{"path": str(f.path), "subject": f.subject, "sha256": sha256_file(f.path)} for f in files]
     with progress_bar(2, "train") as bar:
         task = bar.add_task("Step 1", total=None)
@@ -360,7 +420,7 @@ class ByOpt(str, Enum):
 @command
 def score(
     model_path: Annotated[Path, typer.Argument(metavar="MODEL", help="Reference model from gait train.")],
-    inputs: Inputs,
+    inputs: Inputs = None,
     manifest: ManifestOpt = None,
     subject: Annotated[Optional[str], typer.Option("--subject", help="Treat all inputs as this one subject.")] = None,
     by: Annotated[ByOpt, typer.Option("--by", help="One result per subject, or per session, condition or file of each subject.")] = ByOpt.subject,
@@ -405,6 +465,9 @@ def emit_scores(rows: list[dict], fmt: str, out: str | None) -> None:
 
     from gaitcli.io.atomic import atomic_path
 
+    from gaitcli.model import jsonable
+
+    rows = jsonable(rows)
     if fmt == "json":
         text = "".join(json.dumps(r, allow_nan=False) + "\n" for r in rows)
     else:
@@ -436,6 +499,52 @@ def print_score_table(results) -> None:
             f"{r.baselines['linear']:.3g}", f"{r.baselines['rbf']:.3g}",
         )
     console.print(table)
+
+
+class ReportFormat(str, Enum):
+    html = "html"
+    md = "md"
+    json = "json"
+
+
+@app.command()
+@command
+def report(
+    sources: Annotated[list[str], typer.Argument(metavar="SCORES...", help="JSON lines from gait score (files, or - for stdin).")],
+    model_path: Annotated[Path, typer.Option("--model", help="The reference model the scores were computed with.")],
+    out: Annotated[str, typer.Option("-o", "--out", help="Report file to write.")] = "report.html",
+    fmt: Annotated[Optional[ReportFormat], typer.Option("--format", help="html (default, self-contained), md or json; default from the extension.")] = None,
+) -> None:
+    """Write a clinical report of scores: APD with healthy range, per-phase bars, curves, phase plane, spatiotemporal table.
+
+    Example: gait score model.gaitref patients/ --format json | gait report - --model model.gaitref -o r.html
+    """
+    from gaitcli.assess import load_model
+    from gaitcli.report import load_score_rows, write_report
+
+    rows = load_score_rows(sources, stdin=sys.stdin)
+    if not rows:
+        raise GaitDataError("no score rows to report", file=", ".join(sources))
+    model = load_model(model_path)
+    path = write_report(rows, model, model_path=model_path, out=out, fmt=fmt.value if fmt else None)
+    err.print(f"gait: wrote {path}", markup=False)
+
+
+@app.command()
+@command
+def demo(
+    out: Annotated[Path, typer.Option("--out", help="Folder for the model, scores and report.")] = Path("demo-out"),
+    data: Annotated[Path, typer.Option("--data", help="Sample data folder with reference/ and test/.")] = Path("sample_data"),
+) -> None:
+    """Train on the sample reference cohort, score the test subjects and write the report.
+
+    Example: gait demo --out demo-out
+    """
+    from gaitcli.demo import run_demo
+
+    result = run_demo(data, out, progress=lambda msg: err.print(f"gait: {msg}", markup=False))
+    print_score_table(result.scores)
+    typer.echo(f"report: {result.report}")
 
 
 def main() -> None:

@@ -16,7 +16,7 @@ from typing import Iterable
 from gaitcli.errors import GaitDataError, GaitUsageError
 
 #: File name endings of the recordings gaitcli reads.
-RECORDING_SUFFIXES = (".mvnx", ".mvnx.gz")
+RECORDING_SUFFIXES = (".mvnx", ".mvnx.gz", ".c3d")
 MANIFEST_COLUMNS = ("path", "subject")
 MANIFEST_OPTIONAL = ("group", "session", "condition")
 
@@ -53,7 +53,7 @@ def discover(inputs: Iterable[str | Path]) -> list[Path]:
             files = sorted(f for f in p.rglob("*") if f.is_file() and is_recording(f))
             if not files:
                 raise GaitUsageError(
-                    "no *.mvnx or *.mvnx.gz files in this directory", file=str(p)
+                    "no *.mvnx, *.mvnx.gz or *.c3d files in this directory", file=str(p)
                 )
             found.extend(files)
         elif p.is_file():
@@ -110,13 +110,13 @@ def read_manifest(path: str | Path) -> dict[Path, InputFile]:
     return entries
 
 
-def resolve_inputs(inputs: Iterable[str | Path], manifest: str | Path | None = None) -> list[InputFile]:
+def resolve_inputs(inputs: Iterable[str | Path] | None, manifest: str | Path | None = None) -> list[InputFile]:
     """Apply the subject id rule to the discovered files.
 
     Without explicit inputs and with a manifest, the manifest's files are used.
     """
     entries = read_manifest(manifest) if manifest else {}
-    inputs = list(inputs)
+    inputs = list(inputs or [])
     paths = discover(inputs) if inputs else [e.path for e in entries.values()]
     if not paths:
         raise GaitUsageError("no input files given")

@@ -1,7 +1,10 @@
 """Heel-strike and toe-off detection per leg.
 
-Three detectors share one interface, ``detect(leg) -> GaitEvents``:
+Five detectors share one interface, ``detect(leg) -> GaitEvents``:
 
+* :class:`FileEvents`: the events stored in the file (C3D ``EVENT`` section).
+* :class:`ForcePlateEvents`: force-plate threshold crossings (C3D analog data,
+  see :func:`gaitcli.io.c3d.forceplate_event_times`).
 * :class:`ContactEvents`: from MVNX ``footContacts``; heel contact rising
   edge = heel strike, toe contact falling edge = toe-off, after removing
   contact flickers shorter than ``debounce_frames``.
@@ -32,6 +35,7 @@ import numpy as np
 from scipy.signal import butter, find_peaks, sosfiltfilt
 
 from gaitcli.errors import GaitUsageError
+from gaitcli.io.c3d import side_events
 from gaitcli.kinematics import LegKinematics, foot_position
 
 #: Link lengths assumed when a file gives none (only their ratio matters here).
@@ -47,7 +51,8 @@ class GaitEvents:
     heel_strikes, toe_offs : ndarray of int
         Sorted row indices.
     method : str
-        Detector that produced them (``contacts``, ``zeni`` or ``height``).
+        Detector that produced them (``file``, ``forceplate``, ``contacts``,
+        ``zeni`` or ``height``).
     offset_frames : int
         Constant offset that was added to every event.
     """
@@ -127,7 +132,7 @@ class ZeniEvents:
     name = "zeni"
 
     def available(self, leg: LegKinematics) -> bool:
-        return leg.foot_rel is not None
+        return leg.foot_rel is not None and bool(np.isfinite(leg.foot_rel[:, 0]).all())
 
     def forward_signals(self, leg: LegKinematics) -> tuple[np.ndarray, np.ndarray]:
         foot = leg.foot_rel[:, 0]
@@ -162,7 +167,39 @@ class HeightEvents(ZeniEvents):
         return r[:, 0], r[:, 0]
 
 
-DETECTORS = {"contacts": ContactEvents, "zeni": ZeniEvents, "height": HeightEvents}
+@dataclass(frozen=True)
+class FileEvents:
+    """Events recorded in the file (``Recording.events["file"]``), at the marker frames nearest to them."""
+
+    name = "file"
+
+    def available(self, leg: LegKinematics) -> bool:
+        return bool(leg.recorded_events) and self.name in leg.recorded_events
+
+    def detect(self, leg: LegKinematics) -> GaitEvents:
+        return GaitEvents(*side_events(leg.recorded_events[self.name], leg.side, leg.time_s), self.name)
+
+
+@dataclass(frozen=True)
+class ForcePlateEvents(FileEvents):
+    """Force-plate threshold events (``Recording.events["forceplate"]``)."""
+
+    name = "forceplate"
+
+
+DETECTORS = {
+    "file": FileEvents,
+    "forceplate": ForcePlateEvents,
+    "contacts": ContactEvents,
+    "zeni": ZeniEvents,
+    "height": HeightEvents,
+}
+NEEDS = {
+    "file": "events in the file (C3D EVENT section)",
+    "forceplate": "force plates with heel and toe markers",
+    "contacts": "footContacts",
+    "zeni": "complete segment positions",
+}
 EVENT_METHODS = ("auto", *DETECTORS)
 
 
@@ -172,9 +209,10 @@ def detect_events(leg: LegKinematics, method: str = "auto", *, offset_frames: in
     Parameters
     ----------
     leg : LegKinematics
-    method : {"auto", "contacts", "zeni", "height"}, default="auto"
-        ``auto`` uses foot contacts when the file has them, else Zeni when
-        positions exist, else the angle-based fallback.
+    method : {"auto", "file", "forceplate", "contacts", "zeni", "height"}, default="auto"
+        ``auto`` uses, in this order, the first available of: events stored
+        in the file, force plates, foot contacts, Zeni (positions without
+        gaps), the angle-based fallback.  ``GaitEvents.method`` records which.
     offset_frames : int, default=0
         Constant shift added to every event (e.g. to match force plates).
 
@@ -190,8 +228,7 @@ def detect_events(leg: LegKinematics, method: str = "auto", *, offset_frames: in
             raise GaitUsageError(f"unknown event method {method!r}; expected one of {', '.join(EVENT_METHODS)}")
         detector = DETECTORS[method]()
         if not detector.available(leg):
-            need = "footContacts" if method == "contacts" else "segment positions"
-            raise GaitUsageError(f"--events {method} needs {need}, which this file lacks", file=leg.path)
+            raise GaitUsageError(f"--events {method} needs {NEEDS[method]}, which this file lacks", file=leg.path)
     events = detector.detect(leg)
     if offset_frames:
         events = replace(

@@ -95,6 +95,8 @@ class LegKinematics:
         Foot contacts when the file has them.
     link_lengths_m : tuple of float or None
         Thigh and shank lengths from the segment point offsets, when known.
+    recorded_events : dict or None
+        The recording's events by source (:attr:`Recording.events`, both sides).
     """
 
     path: str
@@ -112,6 +114,7 @@ class LegKinematics:
     heel_contact: np.ndarray | None = None
     toe_contact: np.ndarray | None = None
     link_lengths_m: tuple[float, float] | None = None
+    recorded_events: dict[str, dict[tuple[str, str], np.ndarray]] | None = None
 
     @property
     def n_frames(self) -> int:
@@ -246,6 +249,7 @@ def leg_kinematics(
         heel_contact=heel,
         toe_contact=toe_c,
         link_lengths_m=_link_lengths(rec, side),
+        recorded_events=rec.events,
     )
 
 

@@ -41,7 +41,7 @@ class Step1Options:
     cv_stride : int, default=2
         Every ``cv_stride``-th frame is used during cross-validation (frames
         at 120 Hz are strongly correlated); the final fit uses every frame.
-    max_nfev : int, default=200
+    max_nfev : int, default=100
         Levenberg-Marquardt evaluation budget per fit.
     seed : int, default=0
         k-means and fold seed.
@@ -50,7 +50,7 @@ class Step1Options:
     n_rbf: tuple[int, ...] = (10, 20, 30, 40, 50)
     cv_folds: int = 3
     cv_stride: int = 2
-    max_nfev: int = 200
+    max_nfev: int = 100
     seed: int = 0
 
 
@@ -111,11 +111,15 @@ def fit_nullspace_component(
         Cycle id of each sample.
     options : Step1Options
     """
-    n = X.shape[0]
+    n, d = X.shape
     n_cycles = int(np.unique(cycles).size)
-    candidates = [m for m in options.n_rbf if m <= max(n // 4, 1)] or [min(options.n_rbf)]
+    # Levenberg-Marquardt needs at least as many residuals (samples) as weights (d*M):
+    # keep every candidate M with d*M at most half the samples it will be fitted on.
+    folds = min(options.cv_folds, n_cycles)
+    n_cv_train = (n // max(options.cv_stride, 1)) * (folds - 1) // max(folds, 1)
     fit_kw = {"max_nfev": options.max_nfev}
     cv_errors: dict[int, float] = {}
+    candidates = [m for m in options.n_rbf if 2 * d * m <= n_cv_train]
     if len(candidates) > 1 and n_cycles >= 2:
         sub = np.zeros(n, bool)
         sub[:: max(options.cv_stride, 1)] = True
@@ -125,7 +129,8 @@ def fit_nullspace_component(
         )
         cv_errors = {m: float(v.mean()) for m, v in table.items()}
     else:
-        best = candidates[0]
+        fitting = [m for m in options.n_rbf if 2 * d * m <= n] or [max(n // (2 * d), 1)]
+        best = candidates[0] if candidates else min(fitting)
     basis = fit_basis(X, best, seed=options.seed)
     res = fit_step1(basis(X), U, **fit_kw)
     V = basis(X) @ res.W.T

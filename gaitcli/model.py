@@ -53,6 +53,9 @@ class ReferenceModel:
     side, phases, events : str
         Recorded for scoring: which leg(s), phase model spec and event
         detector the model was trained with.
+    event_offset, min_cycle_s, max_cycle_s : int, float, float
+        The event offset (frames) and cycle bounds used in training; scoring
+        uses the same.
 
     Attributes
     ----------
@@ -72,6 +75,9 @@ class ReferenceModel:
     files_ : list of dict
         Training files (path, subject, sha256).
     n_phases_ : int
+    score_n_rbf_ : dict of int to int
+        Number of Step-1 RBFs per phase used when scoring (median of the
+        cross-validated choices in training).
     """
 
     def __init__(
@@ -85,6 +91,9 @@ class ReferenceModel:
         side: str = "left",
         phases: str = "table2",
         events: str = "auto",
+        event_offset: int = 0,
+        min_cycle_s: float = 0.6,
+        max_cycle_s: float = 2.5,
     ):
         self.step1 = step1
         self.n_rbf_step2 = n_rbf_step2
@@ -94,6 +103,9 @@ class ReferenceModel:
         self.side = side
         self.phases = phases
         self.events = events
+        self.event_offset = event_offset
+        self.min_cycle_s = min_cycle_s
+        self.max_cycle_s = max_cycle_s
 
     # ------------------------------------------------------------------ fit
     def fit(self, samples: Samples, *, files: list[dict] | None = None, progress=None) -> "ReferenceModel":
@@ -143,11 +155,19 @@ class ReferenceModel:
         U = np.concatenate([f.U for g in groups for f in fits_by_group[g]])
         self.linear_ = LinearTemplate().fit(X, U)
         self.rbf_ = RBFTemplate(self.n_rbf_step2, seed=self.seed).fit(X, U)
-        # leave-one-subject-out calibration: Step 1 reused, Step 2 minus the subject's share
+        # a new subject's Step 1 uses, per phase, the median M chosen by cross-validation here
+        self.score_n_rbf_ = {
+            k: int(np.median([c.n_rbf for (_, _, kk), c in self.components_.items() if kk == k]))
+            for k in sorted({k for _, _, k in keys})
+        }
+        # leave-one-subject-out calibration: each subject scored exactly as a new subject would be
+        # (Step 1 at score_n_rbf_), against Step 2 re-solved without the subject's share
         self.loso_ = []
         for i, (subject, side) in enumerate(groups):
             pi_minus = self.policy_.without(i)
-            apd = approximate_policy_difference(fits_by_group[(subject, side)], pi_minus.predict, self.sigma2_ref_)
+            own = samples.select((samples.subject == samples.subjects.index(subject)) & (samples.side == side))
+            fits = fit_phases(own, self.step1, self.score_n_rbf_)
+            apd = approximate_policy_difference(fits, pi_minus.predict, self.sigma2_ref_)
             self.loso_.append({"subject": subject, "side": side, "apd": apd.value, "apd_phase": list(apd.phase_values)})
         self.calibration_ = Calibration.from_scores([r["apd"] for r in self.loso_], self.z_threshold)
         curves, starts = cycle_curves(samples)
@@ -216,8 +236,12 @@ class ReferenceModel:
                 "side": self.side,
                 "phases": self.phases,
                 "events": self.events,
+                "event_offset": self.event_offset,
+                "min_cycle_s": self.min_cycle_s,
+                "max_cycle_s": self.max_cycle_s,
             },
             "dofs": int(p.d_),
+            "score_n_rbf": {str(k): m for k, m in self.score_n_rbf_.items()},
             "n_phases": self.n_phases_,
             "pi_sigma2": p.basis_.sigma2,
             "rbf_sigma2": self.rbf_.basis_.sigma2,
@@ -297,7 +321,8 @@ class ReferenceModel:
         p = meta["params"]
         step1 = Step1Options(**(p["step1"] | {"n_rbf": tuple(p["step1"]["n_rbf"])}))
         model = cls(step1=step1, n_rbf_step2=p["n_rbf_step2"], rel_reg=p["rel_reg"], z_threshold=p["z_threshold"],
-                    seed=p["seed"], side=p["side"], phases=p["phases"], events=p["events"])
+                    seed=p["seed"], side=p["side"], phases=p["phases"], events=p["events"],
+                    event_offset=p["event_offset"], min_cycle_s=p["min_cycle_s"], max_cycle_s=p["max_cycle_s"])
         policy = NullspacePolicy(p["n_rbf_step2"], p["rel_reg"], seed=p["seed"])
         policy.basis_ = RBFBasis(arrays["pi_centres"], meta["pi_sigma2"])
         policy.W_ = arrays["pi_W"]
@@ -321,26 +346,27 @@ class ReferenceModel:
         model.files_ = meta["files"]
         model.meta_ = meta
         model.n_phases_ = meta["n_phases"]
+        model.score_n_rbf_ = {int(k): int(m) for k, m in meta["score_n_rbf"].items()}
         return model
 
 
 def _canonical_json(obj) -> bytes:
-    return json.dumps(_jsonable(obj), sort_keys=True, separators=(",", ":"), allow_nan=False).encode()
+    return json.dumps(jsonable(obj), sort_keys=True, separators=(",", ":"), allow_nan=False).encode()
 
 
-def _jsonable(obj):
+def jsonable(obj):
     """Plain JSON types; non-finite floats become null."""
     if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
+        return {str(k): jsonable(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
+        return [jsonable(v) for v in obj]
     if isinstance(obj, (np.integer,)):
         return int(obj)
     if isinstance(obj, (float, np.floating)):
         f = float(obj)
         return f if np.isfinite(f) else None
     if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
+        return jsonable(obj.tolist())
     return obj
 
 

@@ -101,6 +101,12 @@ class Recording:
         Segment orientation quaternions (w, x, y, z).
     contacts : dict of str to ndarray of bool (n_frames,) or None
         Foot contacts by label, ``None`` when the file has none.
+    events : dict or None
+        Gait events stored with or measured alongside the recording, by source
+        (``"file"``: C3D ``EVENT`` section; ``"forceplate"``: force threshold):
+        ``{source: {(side, kind): times}}``, side ``"left"``/``"right"``, kind
+        ``"heel_strike"``/``"toe_off"``, sorted times in seconds on the
+        ``time_s`` axis.  ``None`` when the file has none (MVNX).
     """
 
     path: str
@@ -111,6 +117,7 @@ class Recording:
     positions: dict[str, np.ndarray] = field(default_factory=dict)
     orientations: dict[str, np.ndarray] = field(default_factory=dict)
     contacts: dict[str, np.ndarray] | None = None
+    events: dict[str, dict[tuple[str, str], np.ndarray]] | None = None
 
     @property
     def n_frames(self) -> int:

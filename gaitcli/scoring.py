@@ -18,7 +18,7 @@ the paper's Figs. 13, 16 and 17, normalised the same way).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable
 
 import numpy as np
@@ -55,16 +55,20 @@ class PhaseFit:
     constraint: ConstraintEstimate
 
 
-def fit_phases(samples: Samples, options: Step1Options = Step1Options()) -> list[PhaseFit]:
+def fit_phases(
+    samples: Samples, options: Step1Options = Step1Options(), n_rbf: dict[int, int] | None = None
+) -> list[PhaseFit]:
     """Algorithm 2, lines 1-5: Step 1 and the constraint estimate per phase.
 
-    ``samples`` must hold one subject and side.
+    ``samples`` must hold one subject and side.  ``n_rbf`` fixes the number of
+    RBFs per phase (no cross-validation), as scoring does.
     """
     fits = []
     for k in sorted(np.unique(samples.phase)):
         m = samples.phase == k
         X, U, cyc = samples.X[m], samples.U[m], samples.cycle[m]
-        comp = fit_nullspace_component(X, U, cyc, options)
+        opts = replace(options, n_rbf=(n_rbf[int(k)],)) if n_rbf and int(k) in n_rbf else options
+        comp = fit_nullspace_component(X, U, cyc, opts)
         V = comp.predict(X)
         fits.append(PhaseFit(int(k), X, U, cyc, comp, V, estimate_constraint(V)))
     return fits
@@ -253,13 +257,13 @@ def score_subject(model, samples: Samples, *, subject: str, side: str, group: st
     Parameters
     ----------
     model : ReferenceModel
-        Needs ``step1``, ``policy_``, ``sigma2_ref_``, ``linear_``, ``rbf_``
-        and ``calibration_``.
+        Needs ``step1``, ``score_n_rbf_``, ``policy_``, ``sigma2_ref_``,
+        ``linear_``, ``rbf_`` and ``calibration_``.
     samples : Samples
         The subject's accepted cycles of one side, labelled with the model's
         phase model.
     """
-    fits = fit_phases(samples, model.step1)
+    fits = fit_phases(samples, model.step1, model.score_n_rbf_)
     sigma2 = model.sigma2_ref_
     apd = approximate_policy_difference(fits, model.policy_.predict, sigma2)
     ci = bootstrap_ci(apd, sigma2, n_boot=n_boot, seed=seed)

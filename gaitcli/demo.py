@@ -1,0 +1,65 @@
+"""``gait demo``: train on the sample reference cohort, score the test subjects, write the report."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+from gaitcli.assess import load_model, model_cycle_options, score_legs, scores_to_rows
+from gaitcli.dataset import resolve_inputs, sha256_file
+from gaitcli.errors import GaitUsageError
+from gaitcli.gaitcycle import CycleOptions, LegCycles, analyse_leg
+from gaitcli.ingest import load_legs
+from gaitcli.io.atomic import atomic_path
+from gaitcli.model import ReferenceModel, jsonable
+from gaitcli.samples import collect_samples
+from gaitcli.scoring import SubjectScore
+
+
+@dataclass(frozen=True)
+class DemoResult:
+    """What the demo wrote."""
+
+    model: Path
+    scores_path: Path
+    report: Path
+    scores: list[SubjectScore]
+
+
+def analyse_inputs(inputs: list[Path], side: str, options: CycleOptions) -> tuple[list, list[LegCycles]]:
+    """Files -> (input files, analysed legs); any unreadable file is an error here."""
+    files = resolve_inputs(inputs)
+    return files, [analyse_leg(item, leg, options) for item in files for leg in load_legs(item, side)]
+
+
+def run_demo(data: Path, out: Path, *, side: str = "left", progress: Callable[[str], None] = lambda m: None) -> DemoResult:
+    """Train on ``data/reference``, score ``data/test``, report into ``out``.
+
+    The left leg is used, as in the paper (its Sec. 6.1.3 starts cycles at the
+    left heel strike and loads the left leg for the abnormal trials).
+    """
+    reference, test = data / "reference", data / "test"
+    if not reference.is_dir() or not test.is_dir():
+        raise GaitUsageError("expected sample data with reference/ and test/ folders", file=str(data))
+    out.mkdir(parents=True, exist_ok=True)
+    model = ReferenceModel(side=side)
+    options = model_cycle_options(model)
+    files, legs = analyse_inputs([reference], side, options)
+    progress(f"training on {len(files)} files of {len({f.subject for f in files})} healthy subjects")
+    provenance = [{"path": str(f.path), "subject": f.subject, "sha256": sha256_file(f.path)} for f in files]
+    model.fit(collect_samples(legs), files=provenance)
+    model_path = out / "model.gaitref"
+    digest = model.save(model_path)
+    _, test_legs = analyse_inputs([test], side, options)
+    progress(f"scoring {len({lc.item.subject for lc in test_legs})} test subjects")
+    scores = score_legs(model, test_legs)
+    scores_path = out / "scores.jsonl"
+    with atomic_path(scores_path) as tmp:
+        rows = jsonable(scores_to_rows(scores, model_sha256=digest))
+        tmp.write_text("".join(json.dumps(r, allow_nan=False) + "\n" for r in rows))
+    from gaitcli.report import write_report
+
+    report = write_report(rows, load_model(model_path), model_path=model_path, out=out / "report.html")
+    return DemoResult(model_path, scores_path, report, scores)

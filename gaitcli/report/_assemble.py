@@ -1,0 +1,138 @@
+"""Score rows + reference model -> :class:`~gaitcli.report._content.Report`.
+
+Checks that the rows were scored with this model, groups them by subject and
+side (one assessment per session/group), places each per-phase APD in its
+healthy band, writes the headline and re-reads the recordings.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+from pathlib import Path
+
+import numpy as np
+
+from gaitcli import __version__
+from gaitcli.dataset import sha256_file
+from gaitcli.errors import GaitUsageError
+from gaitcli.report import _words
+from gaitcli.report._content import (
+    Assessment, FileRecord, HealthyBand, ModelInfo, PhaseResult, Report, SubjectSection,
+)
+from gaitcli.report._recordings import Recordings, gait_data
+
+
+def model_info(model, model_path: str | Path) -> ModelInfo:
+    """The model's provenance, healthy bands and reference curves."""
+    meta = model.meta_
+    names = _words.phase_names(model.phases, model.n_phases_)
+    cal = model.calibration_
+    bands = tuple(
+        HealthyBand.from_values(k, names[k - 1], [r["apd_phase"][k - 1] for r in model.loso_], cal.z_threshold)
+        for k in range(1, model.n_phases_ + 1)
+    )
+    overall = HealthyBand(0, "all phases", tuple(cal.loso_apd), cal.mean_log, cal.sd_log, cal.z_threshold)
+    return ModelInfo(
+        file=FileRecord(str(model_path), sha256_file(model_path)),
+        version=str(meta.get("gaitcli_version", "")),
+        phases_spec=model.phases,
+        side=model.side,
+        events=model.events,
+        phase_names=names,
+        cohort_subjects=tuple(model.cohort_["subjects"]),
+        cohort_cycles=int(model.cohort_["n_cycles"]),
+        cohort_samples=int(model.cohort_["n_samples"]),
+        overall=overall,
+        bands=bands,
+        curve_mean=np.asarray(model.curves_["mean"]),
+        curve_sd=np.asarray(model.curves_["sd"]),
+        phase_start_pct=np.asarray(model.curves_["phase_start_pct"]),
+        policy=model.policy_.predict,
+        training_files=tuple(FileRecord(f["path"], f["sha256"]) for f in model.files_),
+    )
+
+
+def _assessment(row: dict, info: ModelInfo, recordings: Recordings) -> Assessment:
+    if len(row["phases"]) != len(info.bands) or list(row["phases"]) != list(range(1, len(info.bands) + 1)):
+        raise GaitUsageError(
+            f"subject {row['subject']!r} {row['side']}: the score has phases {row['phases']}, the model "
+            f"{len(info.bands)} phases ({info.phases_spec}); score with this model first"
+        )
+    phases = tuple(
+        PhaseResult(k, band.name, float(v), band.z(float(v)), band)
+        for k, v, band in zip(row["phases"], row["apd_phase"], info.bands)
+    )
+    z = float("nan") if row["z"] is None else float(row["z"])
+    ci = (float(row["apd_ci"][0]), float(row["apd_ci"][1]))
+    headline = _words.headline(label=row["label"], apd_ci=ci, threshold=float(row["threshold"]),
+                               phase_z={p.phase: p.z for p in phases}, names=info.phase_names,
+                               z_threshold=info.overall.z_threshold)
+    gait = gait_data(recordings, row["files"], row["subject"], row["side"])
+    notes = []
+    if gait.n_accepted != row["n_cycles"]:
+        notes.append(
+            f"The recordings now give {gait.n_accepted} accepted cycles where the score used {row['n_cycles']}: "
+            "they may have changed since scoring; score them again."
+        )
+    return Assessment(
+        subject=row["subject"], side=row["side"], group=row["group"], n_cycles=int(row["n_cycles"]),
+        n_samples=int(row["n_samples"]), apd=float(row["apd"]), apd_ci=ci, z=z, label=row["label"],
+        threshold=float(row["threshold"]), baselines={k: float(v) for k, v in row["baselines"].items()},
+        phases=phases, headline=headline, files=tuple(FileRecord(f, sha256_file(f)) for f in row["files"]),
+        gait=gait, version=row["version"], notes=tuple(notes),
+    )
+
+
+def _check_rows(rows: list[dict], info: ModelInfo) -> None:
+    seen = set()
+    for row in rows:
+        if row["model_sha256"] != info.file.sha256:
+            raise GaitUsageError(
+                f"subject {row['subject']!r} {row['side']} was scored with model sha256 {row['model_sha256'][:12]}, "
+                f"not this model ({info.file.sha256[:12]}); pass the model the scores came from",
+                file=info.file.path,
+            )
+        key = (row["subject"], row["side"], row["group"])
+        if key in seen:
+            group = f" group {row['group']!r}" if row["group"] else ""
+            raise GaitUsageError(f"subject {row['subject']!r} {row['side']}{group} is scored twice in the input")
+        seen.add(key)
+
+
+def assemble(rows: list[dict], model, *, model_path: str | Path, report_date: _dt.date | str | None = None) -> Report:
+    """Build the format-independent report.
+
+    Parameters
+    ----------
+    rows : list of dict
+        Score rows (:func:`gaitcli.report.load_score_rows`).
+    model : ReferenceModel
+        The model the rows were scored with.
+    model_path : str or Path
+        Its file (for the SHA-256 and provenance).
+    report_date : date or str, optional
+        Printed as the report date (default: today); fix it for reproducible output.
+
+    Raises
+    ------
+    GaitUsageError
+        No rows, rows scored with another model (or another phase model), or a
+        subject/side/group twice.
+    GaitDataError
+        A recording named in the rows is missing or unreadable.
+    """
+    if not rows:
+        raise GaitUsageError("no scores to report")
+    info = model_info(model, model_path)
+    _check_rows(rows, info)
+    recordings = Recordings.for_model(model)
+    by_key: dict[tuple[str, str], list[dict]] = {}
+    for row in rows:
+        by_key.setdefault((row["subject"], row["side"]), []).append(row)
+    sections = tuple(
+        SubjectSection(subject, side, tuple(_assessment(r, info, recordings)
+                                            for r in sorted(group, key=lambda r: r["group"])))
+        for (subject, side), group in sorted(by_key.items())
+    )
+    date = report_date or _dt.date.today()
+    return Report(date=str(date), software_version=__version__, model=info, sections=sections)

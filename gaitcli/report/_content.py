@@ -1,0 +1,252 @@
+"""What a report says, independent of its format: the dataclasses passed between the report modules.
+
+:func:`gaitcli.report._assemble.assemble` builds a :class:`Report` from score
+rows and a model; the renderers (:mod:`._html`, :mod:`._markdown`,
+:mod:`._json`) and the figures (:mod:`._plots`) only read it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class HealthyBand:
+    """Healthy range of an APD (overall or one phase) from the model's leave-one-subject-out scores.
+
+    The band is ``exp(mean +- z_threshold * sd)`` of the natural logarithms of
+    the healthy values, the rule of :class:`gaitcli.scoring.Calibration`; for
+    the overall APD its upper end is the calibration threshold.
+
+    Attributes
+    ----------
+    phase : int
+        Phase number, 0 for the overall APD.
+    name : str
+    values : tuple of float
+        The healthy leave-one-subject-out values.
+    mean_log, sd_log : float
+    z_threshold : float
+    """
+
+    phase: int
+    name: str
+    values: tuple[float, ...]
+    mean_log: float
+    sd_log: float
+    z_threshold: float
+
+    @classmethod
+    def from_values(cls, phase: int, name: str, values: list[float], z_threshold: float) -> "HealthyBand":
+        logs = np.log(np.asarray(values, dtype=float))
+        sd = float(logs.std(ddof=1)) if logs.size > 1 else float("nan")
+        return cls(phase, name, tuple(float(v) for v in values), float(logs.mean()), sd, z_threshold)
+
+    @property
+    def low(self) -> float:
+        return float(np.exp(self.mean_log - self.z_threshold * self.sd_log))
+
+    @property
+    def high(self) -> float:
+        return float(np.exp(self.mean_log + self.z_threshold * self.sd_log))
+
+    @property
+    def typical(self) -> float:
+        """Geometric mean of the healthy values."""
+        return float(np.exp(self.mean_log))
+
+    def z(self, value: float) -> float:
+        """``(ln value - mean_log) / sd_log``; NaN when the spread is unknown."""
+        return float((math.log(value) - self.mean_log) / self.sd_log) if self.sd_log > 0 else float("nan")
+
+
+@dataclass(frozen=True)
+class PhaseResult:
+    """The APD of one phase beside its healthy band."""
+
+    phase: int
+    name: str
+    apd: float
+    z: float
+    band: HealthyBand
+
+
+@dataclass(frozen=True)
+class FileRecord:
+    """A file named in the report with its SHA-256 (computed when the report was made)."""
+
+    path: str
+    sha256: str
+
+
+@dataclass(frozen=True)
+class ParameterStat:
+    """One spatiotemporal parameter: mean and SD over accepted cycles, scored side and other side.
+
+    Attributes
+    ----------
+    name, unit : str
+    mean, sd : float
+        Scored side (NaN when not measurable, e.g. no positions for speed).
+    other_mean, other_sd : float
+        The other leg of the same files (NaN when absent).
+    n, other_n : int
+        Accepted cycles behind the values.
+    """
+
+    name: str
+    unit: str
+    mean: float
+    sd: float
+    other_mean: float
+    other_sd: float
+    n: int
+    other_n: int
+
+
+@dataclass(frozen=True)
+class GaitData:
+    """The subject's accepted cycles re-read from the scored recordings.
+
+    Attributes
+    ----------
+    curves : ndarray (n_cycles, 101, 2)
+        Hip and knee flexion (deg) over the normalised cycle.
+    phase_starts_pct : ndarray (n_cycles, K)
+    states : ndarray (n, 2)
+        Two-link states (rad) of every sample; ``phase`` and ``cycle`` label them.
+    phase, cycle : ndarray of int (n,)
+    parameters : tuple of ParameterStat
+        Stride time, cadence, stance, stride length, speed.
+    symmetry : tuple of (str, float)
+        Left/right symmetry indices in percent (NaN with one leg).
+    other_side : str
+        Name of the other leg in :attr:`parameters`.
+    n_candidate, n_accepted : int
+        Candidate and accepted cycles of the scored side.
+    rejections : tuple of (str, int)
+        Why cycles were rejected, with counts.
+    """
+
+    curves: np.ndarray
+    phase_starts_pct: np.ndarray
+    states: np.ndarray
+    phase: np.ndarray
+    cycle: np.ndarray
+    parameters: tuple[ParameterStat, ...]
+    symmetry: tuple[tuple[str, float], ...]
+    other_side: str
+    n_candidate: int
+    n_accepted: int
+    rejections: tuple[tuple[str, int], ...]
+
+    def mean_phase_starts(self) -> np.ndarray:
+        """Mean start of each phase in percent of the cycle (K,)."""
+        return np.nanmean(self.phase_starts_pct, axis=0)
+
+
+@dataclass(frozen=True)
+class Assessment:
+    """One score row (a subject, side and session/group) with everything shown about it.
+
+    Attributes mirror the score's JSON line; ``phases`` pairs each per-phase APD
+    with its healthy band, ``headline`` is the plain-words verdict, ``notes``
+    any warnings found while re-reading the recordings.
+    """
+
+    subject: str
+    side: str
+    group: str
+    n_cycles: int
+    n_samples: int
+    apd: float
+    apd_ci: tuple[float, float]
+    z: float
+    label: str
+    threshold: float
+    baselines: dict[str, float]
+    phases: tuple[PhaseResult, ...]
+    headline: str
+    files: tuple[FileRecord, ...]
+    gait: GaitData
+    version: str
+    notes: tuple[str, ...]
+
+    @property
+    def title(self) -> str:
+        return self.group or "all recordings"
+
+
+@dataclass(frozen=True)
+class SubjectSection:
+    """All assessments of one subject and side, in group order."""
+
+    subject: str
+    side: str
+    assessments: tuple[Assessment, ...]
+
+    @property
+    def has_trend(self) -> bool:
+        """True when several sessions/groups were scored (the trend plot is shown)."""
+        return len(self.assessments) > 1
+
+    @property
+    def anchor(self) -> str:
+        return "s-" + "".join(c if c.isalnum() else "-" for c in f"{self.subject}-{self.side}")
+
+
+@dataclass(frozen=True, eq=False)
+class ModelInfo:
+    """The reference model as the report needs it.
+
+    Attributes
+    ----------
+    file : FileRecord
+    version : str
+        gaitcli version that trained it.
+    phases_spec, side, events : str
+    phase_names : tuple of str
+    cohort_subjects : tuple of str
+    cohort_cycles, cohort_samples : int
+    overall : HealthyBand
+        Healthy band of the overall APD (upper end = the threshold).
+    bands : tuple of HealthyBand
+        Healthy band of each phase.
+    curve_mean, curve_sd : ndarray (101, 2)
+        Reference hip/knee flexion over the normalised cycle (deg).
+    phase_start_pct : ndarray (K,)
+    policy : callable
+        ``pi_ref``: (n, 2) states in rad to (n, 2) rad/s.
+    training_files : tuple of FileRecord
+    """
+
+    file: FileRecord
+    version: str
+    phases_spec: str
+    side: str
+    events: str
+    phase_names: tuple[str, ...]
+    cohort_subjects: tuple[str, ...]
+    cohort_cycles: int
+    cohort_samples: int
+    overall: HealthyBand
+    bands: tuple[HealthyBand, ...]
+    curve_mean: np.ndarray
+    curve_sd: np.ndarray
+    phase_start_pct: np.ndarray
+    policy: Callable[[np.ndarray], np.ndarray]
+    training_files: tuple[FileRecord, ...]
+
+
+@dataclass(frozen=True, eq=False)
+class Report:
+    """A whole report: the model, one section per subject and side, and when and by what it was made."""
+
+    date: str
+    software_version: str
+    model: ModelInfo
+    sections: tuple[SubjectSection, ...]

@@ -1,0 +1,232 @@
+"""The report's figures as PNG images (matplotlib, Agg backend, no display needed).
+
+Each function takes the report content and returns a :class:`Plot`; PNGs are
+written without a time stamp or software tag, so the same content gives the
+same bytes.
+"""
+
+from __future__ import annotations
+
+import io
+from dataclasses import dataclass
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+from PIL import Image  # noqa: E402  (installed with matplotlib)
+
+from gaitcli.kinematics import flexion_from_state  # noqa: E402
+from gaitcli.report import _words  # noqa: E402
+from gaitcli.report._content import Assessment, ModelInfo, SubjectSection  # noqa: E402
+
+#: Colour-blind-safe colours (Okabe-Ito): sessions in order, and the phases.
+SESSION_COLOURS = ("#0072B2", "#E69F00", "#009E73", "#CC79A7", "#56B4E9", "#D55E00", "#F0E442", "#000000")
+PHASE_COLOURS = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9")
+ABOVE = "#B2182B"
+BAND = "#D9D9D9"
+DPI = 110
+
+
+@dataclass(frozen=True)
+class Plot:
+    """One figure of the report.
+
+    Attributes
+    ----------
+    png : bytes
+    alt : str
+        Short text alternative.
+    caption : str
+        What the figure shows, in plain words.
+    """
+
+    png: bytes
+    alt: str
+    caption: str
+
+
+def _png(fig: Figure) -> bytes:
+    """The figure as an 8-bit palette PNG (about a third of the RGBA size, same look)."""
+    raw = io.BytesIO()
+    fig.savefig(raw, format="png", dpi=DPI, metadata={"Software": None})
+    plt.close(fig)
+    image = Image.open(raw).convert("RGB").quantize(256, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+    out = io.BytesIO()
+    image.save(out, format="PNG", optimize=True)
+    return out.getvalue()
+
+
+def _style(ax) -> None:
+    ax.spines[["top", "right"]].set_visible(False)
+    ax.grid(True, axis="y", color="#EEEEEE", linewidth=0.8)
+    ax.set_axisbelow(True)
+
+
+def phase_bars(section: SubjectSection, info: ModelInfo) -> Plot:
+    """APD per phase and overall (bars, one per session) over the healthy bands, log scale."""
+    assessments = section.assessments
+    bands = (*info.bands, info.overall)
+    labels = [f"{b.phase}: {b.name}" for b in info.bands] + ["overall APD"]
+    fig, ax = plt.subplots(figsize=(7.6, 3.6), layout="constrained")
+    n = len(assessments)
+    width = 0.7 / n
+    values = [[*(p.apd for p in a.phases), a.apd] for a in assessments]
+    everything = [v for row in values for v in row] + [x for b in bands for x in (*b.values, b.low, b.high)]
+    finite = [v for v in everything if np.isfinite(v) and v > 0]
+    bottom = min(finite) / 3.0
+    for i, band in enumerate(bands):
+        if np.isfinite(band.sd_log):
+            ax.bar(i, band.high - band.low, bottom=band.low, width=0.86, color=BAND, zorder=1,
+                   label="healthy range" if i == 0 else None)
+        ax.plot(np.full(len(band.values), i - 0.38), band.values, "_", color="#7F7F7F", markersize=7,
+                label="healthy subjects (left out)" if i == 0 else None)
+    ax.hlines(info.overall.high, len(bands) - 1.43, len(bands) - 0.57, colors=ABOVE, linestyles="--",
+              label=f"threshold {_words.num(info.overall.high)}")
+    for j, (a, row) in enumerate(zip(assessments, values)):
+        x = np.arange(len(bands)) - 0.35 + width * (j + 0.5)
+        ax.bar(x, np.asarray(row) - bottom, bottom=bottom, width=width * 0.9,
+               color=SESSION_COLOURS[j % len(SESSION_COLOURS)], label=a.title if n > 1 else "this person", zorder=2)
+        for xi, v, band in zip(x, row, bands):
+            above = np.isfinite(band.sd_log) and v > band.high
+            ax.annotate(_words.num(v), (xi, v), xytext=(0, 2), textcoords="offset points", ha="center",
+                        va="bottom", fontsize=7.5, color=ABOVE if above else "#222222",
+                        fontweight="bold" if above else "normal")
+    ax.set_yscale("log")
+    ax.set_ylim(bottom, max(finite) * 3.0)
+    ax.set_xticks(range(len(bands)), labels, fontsize=8.5)
+    ax.set_ylabel("APD (log scale)")
+    fig.legend(fontsize=7.5, ncol=4, loc="outside lower center", frameon=False)
+    _style(ax)
+    return Plot(
+        _png(fig),
+        f"APD per phase of {section.subject} {section.side}",
+        "APD of each phase of the gait cycle and overall (bars) against the range of healthy people (grey: "
+        "mean \u00b1 2 SD on a log scale of the leave-one-subject-out scores of the training cohort, ticks: each "
+        "healthy person). Values in bold red lie above the healthy range.",
+    )
+
+
+def _phase_lines(ax, starts: np.ndarray, colour: str, style: str) -> None:
+    for s in starts[1:]:
+        if np.isfinite(s):
+            ax.axvline(s, color=colour, linestyle=style, linewidth=1.0)
+
+
+def curves(a: Assessment, info: ModelInfo, colour: str = SESSION_COLOURS[0]) -> Plot:
+    """Hip and knee flexion over the normalised cycle: the person's cycles over the reference band."""
+    fig, axes = plt.subplots(1, 2, figsize=(7.6, 3.3), layout="constrained", sharex=True)
+    pct = np.linspace(0.0, 100.0, info.curve_mean.shape[0])
+    mine = a.gait.curves
+    own_starts = a.gait.mean_phase_starts()
+    for j, (ax, name) in enumerate(zip(axes, ("Hip flexion", "Knee flexion"))):
+        m, s = info.curve_mean[:, j], info.curve_sd[:, j]
+        ax.fill_between(pct, m - s, m + s, color=BAND, label="healthy mean \u00b1 SD", linewidth=0)
+        ax.plot(pct, m, color="#7F7F7F", linewidth=1.0)
+        for c in mine[:, :, j]:
+            ax.plot(pct, c, color=colour, linewidth=0.4, alpha=0.35)
+        if mine.shape[0]:
+            mm, ms = mine[:, :, j].mean(axis=0), mine[:, :, j].std(axis=0, ddof=1) if mine.shape[0] > 1 else 0.0
+            ax.fill_between(pct, mm - ms, mm + ms, color=colour, alpha=0.25, linewidth=0)
+            ax.plot(pct, mm, color=colour, linewidth=2.0, label="this person mean \u00b1 SD")
+        _phase_lines(ax, info.phase_start_pct, "#7F7F7F", ":")
+        _phase_lines(ax, own_starts, colour, "--")
+        edges = [*own_starts, 100.0]
+        top = ax.get_ylim()[1]
+        for k in range(len(own_starts)):
+            if np.isfinite(edges[k]) and np.isfinite(edges[k + 1]):
+                ax.text(0.5 * (edges[k] + edges[k + 1]), top, str(k + 1), ha="center", va="bottom", fontsize=8,
+                        color=colour)
+        ax.set_title(name, fontsize=10, pad=12)
+        ax.set_xlabel("gait cycle (%), heel strike to heel strike")
+        ax.set_ylabel("flexion (deg)")
+        ax.set_xlim(0, 100)
+        _style(ax)
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, fontsize=7.5, ncol=2, loc="outside lower center", frameon=False)
+    return Plot(
+        _png(fig),
+        f"Hip and knee flexion of {a.subject} {a.side} ({a.title})",
+        f"Hip and knee flexion over the gait cycle: {mine.shape[0]} cycles of this person (thin lines), their mean "
+        "\u00b1 SD (coloured), over the healthy cohort's mean \u00b1 SD (grey). Dashed lines: where this person's "
+        "phases start (numbers above); dotted grey: the healthy cohort's phase starts.",
+    )
+
+
+def _field_grid(points: np.ndarray, n: int = 25) -> tuple[np.ndarray, np.ndarray]:
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    pad = 0.12 * (hi - lo) + 2.0
+    return np.linspace(lo[0] - pad[0], hi[0] + pad[0], n), np.linspace(lo[1] - pad[1], hi[1] + pad[1], n)
+
+
+def phase_plane(a: Assessment, info: ModelInfo) -> Plot:
+    """The person's cycles in the hip-knee plane over the reference policy's vector field (paper Figs. 4, 11)."""
+    hip, knee = flexion_from_state(a.gait.states)
+    pts = np.column_stack([np.concatenate([hip, info.curve_mean[:, 0]]), np.concatenate([knee, info.curve_mean[:, 1]])])
+    gx, gy = _field_grid(pts)
+    HH, KK = np.meshgrid(gx, gy)
+    states = np.deg2rad(np.column_stack([HH.ravel() - 90.0, -KK.ravel()]))
+    u = np.rad2deg(info.policy(states))  # (dq1, dq2) deg/s -> (d hip, d knee) = (dq1, -dq2)
+    dh, dk = u[:, 0].reshape(HH.shape), -u[:, 1].reshape(HH.shape)
+    fig, ax = plt.subplots(figsize=(7.6, 4.4), layout="constrained")
+    ax.streamplot(gx, gy, dh, dk, color="#B8C7D9", linewidth=0.7, density=1.1, arrowsize=0.8, zorder=0)
+    for c in np.unique(a.gait.cycle):
+        m = a.gait.cycle == c
+        h, k, ph = hip[m], knee[m], a.gait.phase[m]
+        for p in np.unique(ph):
+            idx = np.flatnonzero(ph == p)
+            seg = slice(idx[0], min(idx[-1] + 2, h.size))  # join to the next phase's first sample
+            ax.plot(h[seg], k[seg], color=PHASE_COLOURS[(p - 1) % len(PHASE_COLOURS)], linewidth=0.8, alpha=0.8)
+        ax.plot(h[0], k[0], "o", color="#222222", markersize=2.5)
+    ax.plot(info.curve_mean[:, 0], info.curve_mean[:, 1], "--", color="#222222", linewidth=1.3,
+            label="healthy mean cycle")
+    for p, name in enumerate(info.phase_names, start=1):
+        ax.plot([], [], color=PHASE_COLOURS[(p - 1) % len(PHASE_COLOURS)], label=f"phase {p}: {name}")
+    ax.plot([], [], color="#B8C7D9", label="reference policy \u03c0_ref")
+    ax.plot([], [], "o", color="#222222", markersize=2.5, label="heel strike")
+    ax.set_xlim(gx[0], gx[-1])
+    ax.set_ylim(gy[0], gy[-1])
+    ax.set_xlabel("hip flexion (deg)")
+    ax.set_ylabel("knee flexion (deg)")
+    fig.legend(fontsize=7.5, loc="outside right upper", frameon=False)
+    ax.spines[["top", "right"]].set_visible(False)
+    return Plot(
+        _png(fig),
+        f"Phase plane of {a.subject} {a.side} ({a.title})",
+        "Each gait cycle of this person as a path of hip against knee flexion, coloured by phase, over the "
+        "healthy reference policy \u03c0_ref (pale streamlines: the direction healthy people's free, "
+        "task-independent movement takes at each posture; paper Figs. 4 and 11). Dashed: the healthy mean cycle.",
+    )
+
+
+def trend(section: SubjectSection, info: ModelInfo) -> Plot:
+    """APD with its confidence interval over the sessions, with the healthy range and threshold."""
+    fig, ax = plt.subplots(figsize=(7.6, 3.2), layout="constrained")
+    x = np.arange(len(section.assessments))
+    apd = np.array([a.apd for a in section.assessments])
+    low = np.array([a.apd_ci[0] for a in section.assessments])
+    high = np.array([a.apd_ci[1] for a in section.assessments])
+    if np.isfinite(info.overall.sd_log):
+        ax.axhspan(info.overall.low, info.overall.high, color=BAND, zorder=1, label="healthy range")
+    ax.axhline(info.overall.high, color=ABOVE, linestyle="--", label=f"threshold {_words.num(info.overall.high)}")
+    ax.errorbar(x, apd, yerr=[apd - low, high - apd], fmt="o-", color=SESSION_COLOURS[0], capsize=4,
+                label="APD with 95 % interval")
+    for xi, v in zip(x, apd):
+        ax.annotate(_words.num(v), (xi, v), xytext=(6, 4), textcoords="offset points", fontsize=8)
+    ax.set_yscale("log")
+    span = [*low, *high, info.overall.high] + ([info.overall.low] if np.isfinite(info.overall.sd_log) else [])
+    ax.set_ylim(min(span) / 1.6, max(span) * 1.6)
+    ax.set_xticks(x, [a.title for a in section.assessments], fontsize=8.5)
+    ax.set_xlim(-0.5, len(x) - 0.5)
+    ax.set_ylabel("APD (log scale)")
+    fig.legend(fontsize=7.5, ncol=3, loc="outside lower center", frameon=False)
+    _style(ax)
+    return Plot(
+        _png(fig),
+        f"APD over sessions of {section.subject} {section.side}",
+        "APD of each session (points, with the 95 % bootstrap interval over cycles) against the healthy range "
+        "(grey) and the threshold above which gait is labelled abnormal (dashed).",
+    )

@@ -1,0 +1,122 @@
+"""The report's tables as rows of printed strings, shared by the HTML and Markdown renderers.
+
+Each function returns a :class:`Table` (header and rows of text), so both
+formats print exactly the same numbers.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from gaitcli.report import _words
+from gaitcli.report._content import Assessment, ModelInfo, Report
+
+
+@dataclass(frozen=True)
+class Table:
+    """A table of printed cells.
+
+    Attributes
+    ----------
+    header : tuple of str
+    rows : tuple of tuple of str
+    fields : tuple of str
+        A machine name per column (``data-field`` of the cells in HTML).
+    keys : tuple of str
+        A machine name per row (``data-key`` of the rows in HTML), for tables
+        of one measure per row; empty otherwise.
+    """
+
+    header: tuple[str, ...]
+    rows: tuple[tuple[str, ...], ...]
+    fields: tuple[str, ...]
+    keys: tuple[str, ...] = ()
+
+
+def _status(value: float, band) -> str:
+    if not math.isfinite(band.sd_log):
+        return "n/a"
+    return "above" if value > band.high else "below" if value < band.low else "within"
+
+
+def summary(report: Report) -> Table:
+    """One row per assessment: who, APD, interval, z and the result."""
+    rows = tuple(
+        (a.subject, a.side, a.group or "\u2013", _words.num(a.apd), _words.ci(*a.apd_ci), _words.signed(a.z), a.label)
+        for s in report.sections for a in s.assessments
+    )
+    return Table(("Subject", "Side", "Session", "APD", "95 % interval", "z", "Result"), rows,
+                 ("subject", "side", "group", "apd", "apd_ci", "z", "label"))
+
+
+def scores(a: Assessment) -> Table:
+    """The headline numbers and the template baselines of one assessment."""
+    rows = [
+        ("APD", _words.num(a.apd)),
+        ("95 % interval (bootstrap)", _words.ci(*a.apd_ci)),
+        ("z (healthy SDs, log scale)", _words.signed(a.z)),
+        ("Healthy threshold", _words.num(a.threshold)),
+        ("Result", a.label),
+        ("Cycles / samples scored", f"{a.n_cycles} / {a.n_samples}"),
+    ]
+    rows += [(f"Baseline: {_words.BASELINE_NAMES.get(k, k)}", _words.num(v)) for k, v in sorted(a.baselines.items())]
+    keys = ["apd", "apd_ci", "z", "threshold", "label", "counts"] + [f"baseline_{k}" for k in sorted(a.baselines)]
+    return Table(("Measure", "Value"), tuple(rows), ("measure", "value"), tuple(keys))
+
+
+def phases(a: Assessment) -> Table:
+    """APD of each phase beside the healthy range."""
+    rows = tuple(
+        (str(p.phase), p.name, _words.num(p.apd), _words.ci(p.band.low, p.band.high), _words.signed(p.z),
+         _status(p.apd, p.band))
+        for p in a.phases
+    )
+    return Table(("Phase", "Name", "APD", "Healthy range", "z", "Status"), rows,
+                 ("phase", "name", "apd_phase", "healthy", "z_phase", "status"))
+
+
+def spatiotemporal(a: Assessment) -> Table:
+    """Mean \u00b1 SD over accepted cycles of the scored and the other leg, then the symmetry indices."""
+    g = a.gait
+    rows = [
+        (f"{p.name} ({p.unit})", _words.mean_sd(p.mean, p.sd), str(p.n), _words.mean_sd(p.other_mean, p.other_sd), str(p.other_n))
+        for p in g.parameters
+    ]
+    rows += [(f"{name} (%)", _words.num(v), "", "", "") for name, v in g.symmetry]
+    return Table(("Parameter", f"{a.side} (scored)", "cycles", g.other_side, "cycles"), tuple(rows),
+                 ("parameter", "scored", "n", "other", "other_n"))
+
+
+def files(a: Assessment) -> Table:
+    """The recordings behind an assessment and their SHA-256."""
+    return Table(("Recording", "SHA-256"), tuple((f.path, f.sha256) for f in a.files), ("path", "sha256"))
+
+
+def model(info: ModelInfo, report: Report) -> Table:
+    """Provenance of the reference model and of the report itself."""
+    rows = (
+        ("Reference model file", info.file.path),
+        ("Model SHA-256", info.file.sha256),
+        ("Trained with gaitcli", info.version),
+        ("Training cohort", f"{len(info.cohort_subjects)} healthy subjects ({', '.join(info.cohort_subjects)}), "
+                            f"{info.cohort_cycles} cycles, {info.cohort_samples} samples"),
+        ("Phase model", f"{info.phases_spec}: " + "; ".join(f"{k} {n}" for k, n in enumerate(info.phase_names, 1))),
+        ("Legs / event detection", f"{info.side} / {info.events}"),
+        ("Healthy threshold", f"{_words.num(info.overall.high)} (exp(mean + {info.overall.z_threshold:g} SD) of "
+                              f"the log leave-one-subject-out APDs)"),
+        ("Report made with gaitcli", report.software_version),
+        ("Report date", report.date),
+    )
+    keys = ("model_path", "model_sha256", "model_version", "cohort", "phases", "legs", "threshold",
+            "software_version", "date")
+    return Table(("Item", "Value"), rows, ("item", "value"), keys)
+
+
+def cycle_counts(a: Assessment) -> str:
+    """``"7 of 8 candidate cycles accepted (1 too short ...)"``."""
+    g = a.gait
+    text = f"{g.n_accepted} of {g.n_candidate} candidate cycles of the {a.side} leg accepted"
+    if g.rejections:
+        text += " (rejected: " + "; ".join(f"{n} {reason}" for reason, n in g.rejections) + ")"
+    return text + "."

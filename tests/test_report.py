@@ -1,0 +1,273 @@
+"""The clinical report (gaitcli.report): sections and numbers of HTML, Markdown and JSON, and the score reader.
+
+A small simulated cohort (3 healthy subjects x 2 cadences x 6 cycles, left leg)
+is trained once per session; one more subject is scored in two sessions.
+"""
+
+from __future__ import annotations
+
+import base64
+import io
+import json
+import struct
+
+import lxml.html
+import pytest
+
+from gaitcli.assess import model_cycle_options, score_legs, scores_to_rows
+from gaitcli.dataset import InputFile, sha256_file
+from gaitcli.errors import GaitDataError, GaitUsageError
+from gaitcli.gaitcycle import analyse_leg
+from gaitcli.ingest import load_legs
+from gaitcli.learning import Step1Options
+from gaitcli.model import ReferenceModel
+from gaitcli.report import build_report, load_score_rows, write_report
+from gaitcli.report._words import ci, num, signed
+from gaitcli.samples import collect_samples
+from gaitcli.simulate import simulate_dataset
+
+DATE = "2000-01-02"
+SESSIONS = ("2024-01-15", "2024-06-20")
+
+
+def _legs(items, options):
+    return [analyse_leg(item, leg, options) for item in items for leg in load_legs(item, "left")]
+
+
+@pytest.fixture(scope="session")
+def scored(tmp_path_factory):
+    """(rows of two sessions of S4, model, model path, score JSON-lines path)."""
+    root = tmp_path_factory.mktemp("report")
+    ref = simulate_dataset(root / "ref", subjects=["S1", "S2", "S3"], cadences=(95, 115), n_cycles=6, seed=1)
+    model = ReferenceModel(step1=Step1Options(n_rbf=(10,)), n_rbf_step2=20, side="left")
+    train_items = [InputFile(p, p.parent.name) for p in ref]
+    legs = _legs(train_items, model_cycle_options(model))
+    model.fit(collect_samples(legs), files=[{"path": str(p), "subject": p.parent.name, "sha256": sha256_file(p)}
+                                            for p in ref])
+    model_path = root / "m.gaitref"
+    model.save(model_path)
+    model = ReferenceModel.load(model_path)
+    items = []
+    for i, session in enumerate(SESSIONS):
+        (path,) = simulate_dataset(root / session, subjects=["S4"], cadences=(100,), n_cycles=6, seed=10 + i)
+        items.append(InputFile(path, "S4", session=session))
+    results = score_legs(model, _legs(items, model_cycle_options(model)), by="session")
+    rows = scores_to_rows(results, model_sha256=sha256_file(model_path))
+    jsonl = root / "scores.jsonl"
+    jsonl.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    return rows, model, model_path, jsonl
+
+
+@pytest.fixture(scope="session")
+def html_two(scored):
+    rows, model, path, _ = scored
+    return lxml.html.fromstring(build_report(rows, model, model_path=path, fmt="html", report_date=DATE))
+
+
+@pytest.fixture(scope="session")
+def html_one(scored):
+    rows, model, path, _ = scored
+    return lxml.html.fromstring(build_report(rows[:1], model, model_path=path, fmt="html", report_date=DATE))
+
+
+def _text(el) -> str:
+    return " ".join(el.text_content().split())
+
+
+def _assessment(doc, row):
+    (section,) = doc.xpath(f'//section[@data-section="subject"][@data-subject="{row["subject"]}"]'
+                           f'[@data-side="{row["side"]}"]')
+    (art,) = section.xpath(f'.//article[@data-section="assessment"][@data-group="{row["group"]}"]')
+    return art
+
+
+def _fields(el, field):
+    return [_text(e) for e in el.xpath(f'.//*[@data-field="{field}"]')]
+
+
+def test_html_headline_and_phase_numbers_match_the_scores(scored, html_two):
+    rows = scored[0]
+    assert [r["group"] for r in rows] == list(SESSIONS)
+    for row in rows:
+        art = _assessment(html_two, row)
+        (head,) = art.xpath('.//*[@data-section="headline"]')
+        assert _fields(head, "apd") == [num(row["apd"])]
+        assert _fields(head, "apd_ci") == [ci(*row["apd_ci"])]
+        assert _fields(head, "z") == [signed(row["z"])]
+        assert _fields(head, "label") == [row["label"]]
+        for name, value in row["baselines"].items():
+            assert _fields(head, f"baseline_{name}") == [num(value)]
+        verdict = _text(head.xpath('.//p[@class="verdict"]')[0])
+        assert verdict.startswith("Walks within the healthy range" if row["label"] == "normal" else "Deviates")
+        (phases,) = art.xpath('.//section[@data-section="phases"]')
+        assert _fields(phases, "apd_phase") == [num(v) for v in row["apd_phase"]]
+        assert _fields(phases, "name") == ["stance", "pre-swing to mid-swing", "mid-swing to heel strike"]
+        (scores,) = art.xpath('.//section[@data-section="scores"]')
+        threshold = scores.xpath('.//tr[@data-key="threshold"]/td[@data-field="value"]')
+        assert [_text(t) for t in threshold] == [num(row["threshold"])]
+    text = _text(html_two)
+    assert "does not by itself raise the APD" in text
+    summary = html_two.xpath('//section[@data-section="summary"]')[0]
+    assert _fields(summary, "apd") == [num(r["apd"]) for r in rows]
+
+
+def test_html_spatiotemporal_and_provenance(scored, html_two):
+    rows, model, model_path, _ = scored
+    art = _assessment(html_two, rows[0])
+    (st,) = art.xpath('.//section[@data-section="spatiotemporal"]')
+    params = _fields(st, "parameter")
+    for name in ("Stride time (s)", "Cadence (steps/min)", "Stance (% of cycle)", "Walking speed (m/s)",
+                 "Stride time symmetry index (%)"):
+        assert name in params
+    cadence = _fields(st, "scored")[params.index("Cadence (steps/min)")]
+    assert 80 < float(cadence.split()[0]) < 130
+    (files,) = art.xpath('.//section[@data-section="files"]')
+    assert _fields(files, "sha256") == [sha256_file(f) for f in rows[0]["files"]]
+    (prov,) = html_two.xpath('//section[@data-section="provenance"]')
+    text = _text(prov)
+    assert sha256_file(model_path) in text and DATE in text
+    assert "3 healthy subjects (S1, S2, S3)" in text and f"{model.cohort_['n_cycles']} cycles" in text
+
+
+def _png_size(data: bytes) -> tuple[int, int]:
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    assert data[12:16] == b"IHDR"
+    return struct.unpack(">II", data[16:24])
+
+
+def test_html_plots_are_embedded_png_images(html_two):
+    figures = html_two.xpath("//figure[@data-plot]")
+    names = [f.get("data-plot") for f in figures]
+    assert names.count("trend") == 1 and names.count("phase-bars") == 1
+    assert names.count("curves") == 2 and names.count("phase-plane") == 2
+    for fig in figures:
+        (img,) = fig.xpath(".//img")
+        src = img.get("src")
+        assert src.startswith("data:image/png;base64,")
+        width, height = _png_size(base64.b64decode(src.split(",", 1)[1]))
+        assert width > 300 and height > 200
+        assert img.get("alt") and _text(fig.xpath(".//figcaption")[0])
+
+
+def test_html_is_self_contained(html_two):
+    assert not html_two.xpath("//script | //link | //iframe")
+    for attr in html_two.xpath("//@src | //@href"):
+        assert attr.startswith(("data:", "#")), attr
+    assert "@media print" in html_two.xpath("//style")[0].text
+
+
+def test_trend_section_only_with_several_sessions(scored, html_two, html_one):
+    rows, model, path, _ = scored
+    assert len(html_two.xpath('//section[@data-section="trend"]')) == 1
+    assert not html_one.xpath('//section[@data-section="trend"]')
+    assert not html_one.xpath('//figure[@data-plot="trend"]')
+    one = json.loads(build_report(rows[:1], model, model_path=path, fmt="json", report_date=DATE))
+    assert one["subjects"][0]["trend"] is False
+    md_one = build_report(rows[:1], model, model_path=path, fmt="md", report_date=DATE)
+    assert "APD over sessions" not in md_one
+
+
+def test_markdown_and_json_carry_the_same_numbers(scored, html_two):
+    rows, model, path, _ = scored
+    md = build_report(rows, model, model_path=path, fmt="md", report_date=DATE)
+    doc = json.loads(build_report(rows, model, model_path=path, fmt="json", report_date=DATE))
+    assert "APD over sessions" in md and DATE in md and sha256_file(path) in md
+    assert doc["date"] == DATE and doc["model"]["sha256"] == sha256_file(path)
+    (subject,) = doc["subjects"]
+    assert subject["trend"] is True
+    for row, a in zip(rows, subject["assessments"]):
+        assert a["group"] == row["group"]
+        assert a["apd"] == row["apd"] and a["apd_ci"] == row["apd_ci"] and a["z"] == row["z"]
+        assert a["label"] == row["label"] and a["baselines"] == row["baselines"]
+        assert [p["apd"] for p in a["phases"]] == row["apd_phase"]
+        assert [f["sha256"] for f in a["files"]] == [sha256_file(f) for f in row["files"]]
+        art = _assessment(html_two, row)
+        assert a["headline"] == _text(art.xpath('.//p[@class="verdict"]')[0])
+        assert f"APD {num(row['apd'])} (95 % interval {ci(*row['apd_ci'])}), z {signed(row['z'])}" in md
+        for v in row["apd_phase"]:
+            assert f"| {num(v)} |" in md
+        for cell in _fields(art.xpath('.//section[@data-section="spatiotemporal"]')[0], "scored"):
+            assert f"| {cell} |" in md
+        cadence = next(p for p in a["spatiotemporal"]["parameters"] if p["name"] == "Cadence")
+        assert 80 < cadence["mean"] < 130
+        assert len(a["curves"]["hip_knee_flexion_mean_deg"]) == 101
+
+
+def test_write_report_picks_the_format_from_the_name(scored, tmp_path):
+    rows, model, path, jsonl = scored
+    out = write_report(load_score_rows([jsonl]), model, model_path=path, out=tmp_path / "r.md", report_date=DATE)
+    assert out.read_text().startswith("# Gait assessment")
+    assert [p.name for p in tmp_path.iterdir()] == ["r.md"]
+    with pytest.raises(GaitUsageError, match="unknown report format"):
+        build_report(rows, model, model_path=path, fmt="pdf")
+
+
+def test_scores_of_another_model_or_missing_recordings_are_refused(scored):
+    rows, model, path, _ = scored
+    other = dict(rows[0], model_sha256="0" * 64)
+    with pytest.raises(GaitUsageError, match="scored with model sha256 000000000000"):
+        build_report([other], model, model_path=path, fmt="json")
+    with pytest.raises(GaitUsageError, match="scored twice"):
+        build_report([rows[0], rows[0]], model, model_path=path, fmt="json")
+    gone = dict(rows[0], files=["/nonexistent/trial.mvnx"])
+    with pytest.raises(GaitDataError, match="/nonexistent/trial.mvnx: recording named in the scores not found"):
+        build_report([gone], model, model_path=path, fmt="json")
+
+
+# ---------------------------------------------------------------- reading score lines
+
+
+def test_load_score_rows_reads_files_and_stdin(scored):
+    rows, _, _, jsonl = scored
+    text = jsonl.read_text()
+    assert load_score_rows([jsonl]) == rows
+    assert load_score_rows(["-"], stdin=io.StringIO("\n" + text + "\n")) == rows
+
+
+@pytest.mark.parametrize(
+    ("line", "message"),
+    [
+        ('{"subject": "S4",', "not valid JSON"),
+        ("[1, 2]", "a JSON list; expected an object"),
+        ("{}", "no key 'subject'"),
+        ('{"apd": -1}', None),
+    ],
+)
+def test_malformed_score_lines_name_file_and_line(scored, tmp_path, line, message):
+    good = scored[3].read_text().splitlines()[0]
+    bad = tmp_path / "bad.jsonl"
+    bad.write_text(good + "\n" + line + "\n")
+    with pytest.raises(GaitDataError) as info:
+        load_score_rows([bad])
+    text = str(info.value)
+    assert text.startswith(f"{bad}: line 2: ") and "\n" not in text
+    if message:
+        assert message in text
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"apd": "high"}, 'apd is "high"; expected a positive number'),
+        ({"apd_ci": [0.2, 0.1]}, "apd_ci is [0.2, 0.1]; expected [low, high]"),
+        ({"label": "maybe"}, 'label is "maybe"; expected "normal" or "abnormal"'),
+        ({"apd_phase": [0.1]}, "1 apd_phase values for 3 phases"),
+        ({"side": "both"}, 'expected "left" or "right"'),
+    ],
+)
+def test_wrong_values_are_named(scored, change, message):
+    row = dict(scored[0][0], **change)
+    with pytest.raises(GaitDataError, match=r"^<stdin>: line 1: ") as info:
+        load_score_rows(["-"], stdin=io.StringIO(json.dumps(row) + "\n"))
+    assert message in str(info.value)
+
+
+def test_recordings_and_missing_files_are_usage_errors(tmp_path):
+    with pytest.raises(GaitUsageError, match="is a recording, not scores; run gait score"):
+        load_score_rows([tmp_path / "walk.mvnx.gz"])
+    with pytest.raises(GaitUsageError, match="no such file"):
+        load_score_rows([tmp_path / "nothing.jsonl"])
+    empty = tmp_path / "empty.jsonl"
+    empty.write_text("\n\n")
+    with pytest.raises(GaitDataError, match="no scores found"):
+        load_score_rows([empty])
