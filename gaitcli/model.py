@@ -303,7 +303,7 @@ class ReferenceModel:
             raise GaitDataError("checksum mismatch: the model file is corrupt or was modified", file=path_s)
         try:
             meta = json.loads(meta_bytes)
-            arrays = {n: np.load(io.BytesIO(b), allow_pickle=False) for n, b in array_bytes.items()}
+            arrays = {n: np.array(np.load(io.BytesIO(b), allow_pickle=False)) for n, b in array_bytes.items()}
         except (ValueError, json.JSONDecodeError) as exc:
             raise GaitDataError(f"model contents unreadable ({exc})", file=path_s) from None
         if meta.get("format") != "gaitcli-reference-model":

@@ -111,7 +111,8 @@ def ridge_regression(Phi: np.ndarray, Y: np.ndarray, ridge: float = 1e-8) -> np.
     Y = _as_2d(Y, "Y")
     _check_rows(Phi, Y, "Phi, Y")
     G = Phi.T @ Phi + ridge * np.eye(Phi.shape[1])
-    return scipy.linalg.solve(G, Phi.T @ Y, assume_a="pos").T
+    # C order, so predictions ``Phi @ W.T`` take the same BLAS path as after a save/load
+    return np.ascontiguousarray(scipy.linalg.solve(G, Phi.T @ Y, assume_a="pos").T)
 
 
 # ---------------------------------------------------------------------------
@@ -237,9 +238,9 @@ def fit_step1(
     Minimises ``S(W) = sum_n |P_n u_n - v_n|^2`` (Eq. 5), ``P_n = v_n v_n^T / |v_n|^2``,
     as the scalar residuals of :func:`step1_residuals`, starting from direct
     regression ``W0 = ridge_regression(Phi, U, ridge)`` (Sec. 4.2.1), with
-    ``scipy.optimize.least_squares`` (Levenberg-Marquardt by default). Unit
-    ``x_scale`` (no Jacobian-based rescaling of the weights) is used: on the
-    toolbox demo data it needs about 2/3 of the iterations of ``x_scale='jac'``.
+    Levenberg-Marquardt (:func:`levenberg_marquardt`, deterministic to the
+    bit) by default, or ``scipy.optimize.least_squares`` for the other
+    methods (unit ``x_scale``).
 
     Parameters
     ----------
@@ -252,11 +253,13 @@ def fit_step1(
     v_min : float, optional
         Floor on ``|v_n|`` (units of U). Default ``1e-6 * sqrt(mean |u_n|^2)``.
     jac : {"analytic", "2-point", "3-point"}
-        Analytic Jacobian (:func:`step1_jacobian`) or scipy finite differences.
-    method : {"lm", "trf", "dogbox"}
-        ``least_squares`` method.
+        Analytic Jacobian (:func:`step1_jacobian`) or scipy finite differences
+        (finite differences always go through scipy).
+    method : {"lm", "minpack", "trf", "dogbox"}
+        ``lm``: :func:`levenberg_marquardt`; ``minpack``: scipy's MINPACK
+        Levenberg-Marquardt; ``trf``/``dogbox``: scipy's trust-region methods.
     max_nfev : int, optional
-        Evaluation budget (scipy's default when None).
+        Evaluation budget (default ``100 * (number of weights + 1)``).
     ftol, xtol, gtol : float
         ``least_squares`` tolerances. The defaults (1e-10) reproduce the
         reference toolbox optimum on its demo data to ~1e-11 relative in S and
@@ -283,19 +286,25 @@ def fit_step1(
     w0 = ridge_regression(Phi, U, ridge).ravel()  # W^0 of Sec. 4.2.1
     r0 = step1_residuals(w0, Phi, U, v_min=v_min)
     kw = {"v_min": v_min}
-    sol = least_squares(
-        step1_residuals,
-        w0,
-        jac=step1_jacobian if jac == "analytic" else jac,
-        method=method,
-        x_scale=1.0,
-        ftol=ftol,
-        xtol=xtol,
-        gtol=gtol,
-        max_nfev=max_nfev,
-        args=(Phi, U),
-        kwargs=kw,
-    )
+    if method == "lm" and jac == "analytic":
+        sol = levenberg_marquardt(
+            step1_residuals, step1_jacobian, w0, args=(Phi, U), kwargs=kw,
+            max_nfev=max_nfev, ftol=ftol, xtol=xtol, gtol=gtol,
+        )
+    else:
+        sol = least_squares(
+            step1_residuals,
+            w0,
+            jac=step1_jacobian if jac == "analytic" else jac,
+            method="lm" if method == "minpack" else method,
+            x_scale=1.0,
+            ftol=ftol,
+            xtol=xtol,
+            gtol=gtol,
+            max_nfev=max_nfev,
+            args=(Phi, U),
+            kwargs=kw,
+        )
     W = sol.x.reshape(U.shape[1], Phi.shape[1])
     V, vnorm, _, r = _step1_parts(sol.x, Phi, U, v_min)
     return Step1Result(
@@ -309,6 +318,91 @@ def fit_step1(
         message=str(sol.message),
         npe=projection_error(V, U),
     )
+
+
+@dataclass(frozen=True)
+class LMResult:
+    """Outcome of :func:`levenberg_marquardt` (the fields Step 1 uses, as scipy names them)."""
+
+    x: np.ndarray
+    nfev: int
+    status: int
+    message: str
+
+
+_LM_MESSAGES = {
+    0: "the evaluation budget max_nfev was used up",
+    1: "gtol condition: the gradient is below gtol",
+    2: "ftol condition: the cost decreased by less than ftol",
+    3: "xtol condition: the step is below xtol",
+}
+
+
+def levenberg_marquardt(fun, jac, x0, *, args=(), kwargs=None, max_nfev=None,
+                        ftol=1e-10, xtol=1e-10, gtol=1e-10) -> LMResult:
+    """Minimise ``0.5 |r(x)|^2`` by Levenberg-Marquardt on the normal equations.
+
+    Each step solves ``(J^T J + mu I) h = -J^T r`` by Cholesky; ``mu`` starts
+    at ``1e-3 max diag(J^T J)`` and follows Nielsen's update (Madsen, Nielsen &
+    Tingleff 2004, "Methods for non-linear least squares problems", Alg. 3.16):
+    after an accepted step ``mu *= max(1/3, 1 - (2 rho - 1)^3)``, after a
+    rejected one ``mu *= nu, nu *= 2``, with ``rho`` the ratio of actual to
+    predicted decrease.  Stops (scipy's status codes) when
+    ``max|J^T r| <= gtol`` (1), the accepted decrease is below ``ftol * cost``
+    (2), ``|h| <= xtol (|x| + xtol)`` (3), or after ``max_nfev`` residual
+    evaluations (0).
+
+    Why not ``scipy.optimize.least_squares``: its MINPACK ``lm`` gives results
+    that depend on memory alignment in the last bits (vectorised Fortran
+    reductions), and Eq. (5) amplifies those bits, so the same data would not
+    give a byte-identical model; its deterministic ``trf`` is 5-40x slower
+    here.  Only BLAS matrix products and a Cholesky solve are used here, which
+    are bitwise reproducible.  ``tests/test_nullspace.py`` checks the optimum
+    against scipy's solvers.
+    """
+    kwargs = kwargs or {}
+    x = np.array(x0, dtype=float)
+    if max_nfev is None:
+        max_nfev = 100 * (x.size + 1)
+    r = fun(x, *args, **kwargs)
+    nfev = 1
+    F = 0.5 * float(r @ r)
+    J = jac(x, *args, **kwargs)
+    A, g = J.T @ J, J.T @ r
+    mu, nu = 1e-3 * float(np.max(np.diag(A)) or 1.0), 2.0
+    status = 0
+    eye = np.eye(x.size)
+    while nfev < max_nfev:
+        if float(np.max(np.abs(g))) <= gtol:
+            status = 1
+            break
+        try:
+            h = scipy.linalg.cho_solve(scipy.linalg.cho_factor(A + mu * eye), -g)
+        except np.linalg.LinAlgError:
+            mu, nu = mu * nu, 2.0 * nu
+            continue
+        if float(np.linalg.norm(h)) <= xtol * (float(np.linalg.norm(x)) + xtol):
+            status = 3
+            break
+        x_new = x + h
+        r_new = fun(x_new, *args, **kwargs)
+        nfev += 1
+        F_new = 0.5 * float(r_new @ r_new)
+        predicted = 0.5 * float(h @ (mu * h - g))
+        rho = (F - F_new) / predicted if predicted > 0 else -1.0
+        if rho > 0:
+            decrease = F - F_new
+            x, r, F = x_new, r_new, F_new
+            J = jac(x, *args, **kwargs)
+            A, g = J.T @ J, J.T @ r
+            mu *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+            nu = 2.0
+            if decrease <= ftol * (F + decrease):
+                status = 2
+                break
+        else:
+            mu, nu = mu * nu, 2.0 * nu
+    return LMResult(x=x, nfev=nfev, status=status, message=_LM_MESSAGES[status])
 
 
 def projection_error(V: np.ndarray, U: np.ndarray) -> float:

@@ -353,3 +353,26 @@ def test_projection_error_hand_values():
     # v = 0 counts |u|^2 = 4
     var3 = np.sum((U3 - U3.mean(0)) ** 2) / 3
     assert projection_error(V3, U3) == pytest.approx((1.0 + 4.0) / (3 * var3))
+
+
+def test_levenberg_marquardt_is_bitwise_reproducible_and_matches_scipy():
+    """Our LM gives the same bits for the same values at any memory alignment, and scipy's optimum."""
+    from gaitcli.rbf import fit_basis
+
+    rng = np.random.default_rng(11)
+    X = rng.uniform(-1, 1, size=(900, 2))
+    a = np.array([np.cos(0.7), np.sin(0.7)])
+    N = np.eye(2) - np.outer(a, a)
+    pi = np.column_stack([np.sin(X[:, 0] + 2.0), np.cos(X[:, 1] - 1.5)])
+    b = rng.choice([0.5, 1.0, 2.0], size=900)[:, None] * (0.3 - X @ a)[:, None]
+    U = b * a + pi @ N.T
+    Phi = fit_basis(X, 15, seed=0)(X)
+    ref = fit_step1(Phi, U)
+    buf = np.empty(Phi.size + 3)
+    shifted = buf[3:].reshape(Phi.shape)
+    shifted[:] = Phi
+    again = fit_step1(shifted, U.copy())
+    np.testing.assert_array_equal(ref.W, again.W)
+    scipy_fit = fit_step1(Phi, U, method="minpack")
+    assert ref.cost == pytest.approx(scipy_fit.cost, rel=1e-6, abs=1e-12)
+    np.testing.assert_allclose(Phi @ ref.W.T, Phi @ scipy_fit.W.T, atol=1e-5)

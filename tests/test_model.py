@@ -1,0 +1,97 @@
+"""ReferenceModel: Algorithm 1 end to end on simulated data, calibration, safe deterministic file format."""
+
+from __future__ import annotations
+
+import json
+import zipfile
+
+import numpy as np
+import pytest
+
+from gaitcli.errors import GaitDataError
+from gaitcli.gaitcycle import CycleOptions, analyse_leg
+from gaitcli.dataset import InputFile
+from gaitcli.kinematics import leg_kinematics
+from gaitcli.learning import Step1Options
+from gaitcli.model import ReferenceModel
+from gaitcli.samples import collect_samples
+from gaitcli.simulate import simulate_dataset
+from gaitcli.io.mvnx import read_mvnx
+
+FAST = Step1Options(n_rbf=(10, 20), cv_folds=2, max_nfev=60)
+
+
+@pytest.fixture(scope="module")
+def cohort(tmp_path_factory):
+    root = tmp_path_factory.mktemp("cohort")
+    paths = simulate_dataset(root, subjects=["S1", "S2", "S3"], cadences=(93, 119, 140), n_cycles=6, seed=3)
+    legs = []
+    for p in sorted(paths):
+        item = InputFile(p, p.parent.name)
+        legs.append(analyse_leg(item, leg_kinematics(read_mvnx(p), "left"), CycleOptions()))
+    return collect_samples(legs)
+
+
+@pytest.fixture(scope="module")
+def model(cohort):
+    return ReferenceModel(step1=FAST, n_rbf_step2=20, side="left").fit(cohort)
+
+
+def test_fit_learns_every_subset_and_calibrates(model, cohort):
+    assert sorted(model.components_) == [(s, "left", k) for s in ("S1", "S2", "S3") for k in (1, 2, 3)]
+    assert all(c.n_rbf in (10, 20) for c in model.components_.values())
+    assert [r["subject"] for r in model.loso_] == ["S1", "S2", "S3"]
+    apds = np.array([r["apd"] for r in model.loso_])
+    assert np.all(apds > 0) and np.all(np.isfinite(apds))
+    cal = model.calibration_
+    assert cal.mean_log == pytest.approx(np.log(apds).mean())
+    assert cal.threshold == pytest.approx(np.exp(np.log(apds).mean() + 2 * np.log(apds).std(ddof=1)))
+    # sigma^2_ref is the total (population) variance of pi_ref over the training states
+    P = model.predict(cohort.X)
+    assert model.sigma2_ref_ == pytest.approx(np.sum((P - P.mean(0)) ** 2) / P.shape[0], rel=1e-9)
+    assert model.curves_["mean"].shape == (101, 2)
+
+
+def test_save_load_roundtrip_and_byte_identical(model, cohort, tmp_path):
+    a, b = tmp_path / "a.gaitref", tmp_path / "b.gaitref"
+    model.save(a)
+    ReferenceModel(step1=FAST, n_rbf_step2=20, side="left").fit(cohort).save(b)
+    assert a.read_bytes() == b.read_bytes(), "same data and seed must give a byte-identical model"
+    loaded = ReferenceModel.load(a)
+    X = cohort.X[::50]
+    np.testing.assert_array_equal(loaded.predict(X), model.predict(X))
+    np.testing.assert_array_equal(loaded.linear_.predict(X), model.linear_.predict(X))
+    np.testing.assert_array_equal(loaded.rbf_.predict(X), model.rbf_.predict(X))
+    assert loaded.calibration_.threshold == pytest.approx(model.calibration_.threshold)
+    assert loaded.score_n_rbf_ == model.score_n_rbf_
+    with zipfile.ZipFile(a) as zf:
+        assert not any(n.endswith(".pkl") for n in zf.namelist())
+        meta = json.loads(zf.read("meta.json"))
+    assert meta["params"]["side"] == "left" and meta["params"]["phases"] == "table2"
+
+
+def test_tampered_or_foreign_model_refused(model, tmp_path):
+    good = tmp_path / "m.gaitref"
+    model.save(good)
+    bad = tmp_path / "bad.gaitref"
+    with zipfile.ZipFile(good) as zin, zipfile.ZipFile(bad, "w") as zout:
+        for info in zin.infolist():
+            data = zin.read(info)
+            if info.filename == "arrays/pi_W.npy":
+                data = data[:-8] + np.float64(42.0).tobytes()
+            zout.writestr(info, data)
+    with pytest.raises(GaitDataError, match="checksum mismatch"):
+        ReferenceModel.load(bad)
+    junk = tmp_path / "junk.gaitref"
+    junk.write_bytes(b"not a zip")
+    with pytest.raises(GaitDataError, match="not a readable gaitcli model file"):
+        ReferenceModel.load(junk)
+
+
+def test_too_few_subjects_or_cycles(cohort):
+    one = cohort.select(cohort.subject == 0)
+    with pytest.raises(GaitDataError, match="at least 2 healthy subjects"):
+        ReferenceModel(step1=FAST).fit(one)
+    few = cohort.select(cohort.cycle < 2 + cohort.cycle.min())
+    with pytest.raises(GaitDataError):
+        ReferenceModel(step1=FAST).fit(few)
