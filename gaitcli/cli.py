@@ -485,17 +485,19 @@ def emit_scores(rows: list[dict], fmt: str, out: str | None) -> None:
 
 
 def print_score_table(results) -> None:
-    """A people-readable table of scores on stdout."""
+    """A people-readable table of scores on stdout (per-phase values are in the JSON and the report)."""
     from rich.table import Table
 
-    console = Console(highlight=False)
-    table = Table(title="Approximate policy difference (APD) against the healthy reference")
-    for col in ("subject", "side", "group", "cycles", "APD", "95% CI", "z", "label", "per phase", "linear", "RBF net"):
-        table.add_column(col)
+    console = Console(highlight=False, width=None if sys.stdout.isatty() else 120)
+    with_group = any(r.group for r in results)
+    table = Table(title="APD against the healthy reference (lower = closer to healthy)")
+    for col in ("subject", "side", *(("group",) if with_group else ()), "cycles", "APD", "95% CI", "z", "label",
+                "linear", "RBF net"):
+        table.add_column(col, no_wrap=True)
     for r in results:
         table.add_row(
-            r.subject, r.side, r.group, str(r.n_cycles), f"{r.apd:.3g}", f"{r.apd_ci[0]:.3g}-{r.apd_ci[1]:.3g}",
-            f"{r.z:+.1f}", r.label, " ".join(f"{v:.2g}" for v in r.apd_phase),
+            r.subject, r.side, *((r.group,) if with_group else ()), str(r.n_cycles), f"{r.apd:.3g}",
+            f"{r.apd_ci[0]:.2g}-{r.apd_ci[1]:.2g}", f"{r.z:+.1f}", r.label,
             f"{r.baselines['linear']:.3g}", f"{r.baselines['rbf']:.3g}",
         )
     console.print(table)
