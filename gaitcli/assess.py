@@ -12,6 +12,7 @@ from gaitcli.model import ReferenceModel
 from gaitcli.phases import phase_model
 from gaitcli.samples import collect_samples
 from gaitcli.scoring import SubjectScore, score_subject
+from gaitcli.threads import single_threaded_blas
 
 #: Minimum accepted cycles per phase for a subject to be scored.
 MIN_CYCLES = 3
@@ -85,7 +86,8 @@ def score_legs(model: ReferenceModel, legs: list[LegCycles], *, by: str = "subje
                     f"{label}: phase {k} has {n} accepted cycles; scoring needs at least {min_cycles}",
                     file=files[0] if files else None,
                 )
-        results.append(score_subject(model, samples, subject=subject, side=side, group=group, files=files, seed=seed))
+        with single_threaded_blas():
+            results.append(score_subject(model, samples, subject=subject, side=side, group=group, files=files, seed=seed))
     return results
 
 

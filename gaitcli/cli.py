@@ -306,6 +306,15 @@ def simulate(
     err.print(f"gait: wrote {len(paths)} trials under {outdir}", markup=False)
 
 
+def resolve_jobs(jobs: int) -> int:
+    """``--jobs``: 0 means all cores."""
+    import os
+
+    if jobs < 0:
+        raise GaitUsageError(f"--jobs {jobs}; expected 0 (all cores) or a positive number")
+    return jobs or os.cpu_count() or 1
+
+
 def parse_rbf_range(text: str) -> tuple[int, ...]:
     """``"10:50"`` -> (10, 20, 30, 40, 50); ``"10:50:5"`` -> step 5; ``"20"`` -> (20,)."""
     try:
@@ -336,6 +345,7 @@ def train(
     seed: Annotated[int, typer.Option("--seed", help="Seed of k-means and cross-validation (same seed, same model file).")] = 0,
     min_cycle_s: MinCycleOpt = 0.6,
     max_cycle_s: MaxCycleOpt = 2.5,
+    jobs: Annotated[int, typer.Option("--jobs", help="Worker processes for the Step-1 fits (0 = all cores); same model whatever the number.")] = 1,
 ) -> None:
     """Learn the reference nullspace policy from healthy subjects (paper Algorithm 1).
 
@@ -360,7 +370,8 @@ def train(
         raise GaitDataError(f"{failures} training file(s) could not be read; fix or remove them")
     samples = collect_samples(legs)
     model = ReferenceModel(step1=step1, n_rbf_step2=rbf_step2, seed=seed, side=side.value, phases=phases,
-                           events=events, event_offset=event_offset, min_cycle_s=min_cycle_s, max_cycle_s=max_cycle_s)
+                           events=events, event_offset=event_offset, min_cycle_s=min_cycle_s, max_cycle_s=max_cycle_s,
+                           n_jobs=resolve_jobs(jobs))
     provenance = [{"path": str(f.path), "subject": f.subject, "sha256": sha256_file(f.path)} for f in files]
     with progress_bar(2, "train") as bar:
         task = bar.add_task("Step 1", total=None)

@@ -43,6 +43,10 @@ class Step1Options:
         at 120 Hz are strongly correlated); the final fit uses every frame.
     max_nfev : int, default=100
         Levenberg-Marquardt evaluation budget per fit.
+    max_samples : int, default=1500
+        Step 1 is fitted on at most this many samples of a subset, evenly
+        strided over time (120 Hz frames are strongly correlated); the
+        learnt ``u_ns`` is then evaluated at every sample.
     seed : int, default=0
         k-means and fold seed.
     """
@@ -51,6 +55,7 @@ class Step1Options:
     cv_folds: int = 3
     cv_stride: int = 2
     max_nfev: int = 100
+    max_samples: int = 1500
     seed: int = 0
 
 
@@ -111,8 +116,11 @@ def fit_nullspace_component(
         Cycle id of each sample.
     options : Step1Options
     """
-    n, d = X.shape
+    n_all = X.shape[0]
     n_cycles = int(np.unique(cycles).size)
+    thin = -(-n_all // max(options.max_samples, 1))
+    X, U, cycles = X[::thin], U[::thin], cycles[::thin]
+    n, d = X.shape
     # Levenberg-Marquardt needs at least as many residuals (samples) as weights (d*M):
     # keep every candidate M with d*M at most half the samples it will be fitted on.
     folds = min(options.cv_folds, n_cycles)
@@ -132,8 +140,9 @@ def fit_nullspace_component(
         fitting = [m for m in options.n_rbf if 2 * d * m <= n] or [max(n // (2 * d), 1)]
         best = candidates[0] if candidates else min(fitting)
     basis = fit_basis(X, best, seed=options.seed)
-    res = fit_step1(basis(X), U, **fit_kw)
-    V = basis(X) @ res.W.T
+    Phi = basis(X)
+    res = fit_step1(Phi, U, **fit_kw)
+    V = Phi @ res.W.T
     u2 = float(np.mean(np.einsum("nd,nd->n", U, U)))
     v2 = float(np.mean(np.einsum("nd,nd->n", V, V)))
     return NullspaceComponent(
@@ -144,7 +153,7 @@ def fit_nullspace_component(
         npe=res.npe,
         v_ratio=v2 / u2 if u2 > 0 else float("nan"),
         n_small=res.n_small,
-        n_samples=n,
+        n_samples=n_all,
         n_cycles=n_cycles,
         status=res.status,
     )

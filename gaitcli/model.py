@@ -18,6 +18,7 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import time
 import zipfile
 from dataclasses import asdict
 from pathlib import Path
@@ -31,6 +32,7 @@ from gaitcli.learning import LinearTemplate, NullspacePolicy, RBFTemplate, Step1
 from gaitcli.rbf import RBFBasis
 from gaitcli.samples import Samples, cycle_curves
 from gaitcli.scoring import Calibration, PhaseFit, approximate_policy_difference, fit_phases
+from gaitcli.threads import single_threaded_blas
 
 SCHEMA_VERSION = 1
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
@@ -56,6 +58,9 @@ class ReferenceModel:
     event_offset, min_cycle_s, max_cycle_s : int, float, float
         The event offset (frames) and cycle bounds used in training; scoring
         uses the same.
+    n_jobs : int, default=1
+        Worker processes for the independent Step-1 fits (results do not
+        depend on it; not stored in the model file).
 
     Attributes
     ----------
@@ -75,6 +80,8 @@ class ReferenceModel:
     files_ : list of dict
         Training files (path, subject, sha256).
     n_phases_ : int
+    timings_ : dict of str to float
+        Wall time of each stage of the last fit (not saved: files stay deterministic).
     score_n_rbf_ : dict of int to int
         Number of Step-1 RBFs per phase used when scoring (median of the
         cross-validated choices in training).
@@ -94,6 +101,7 @@ class ReferenceModel:
         event_offset: int = 0,
         min_cycle_s: float = 0.6,
         max_cycle_s: float = 2.5,
+        n_jobs: int = 1,
     ):
         self.step1 = step1
         self.n_rbf_step2 = n_rbf_step2
@@ -106,6 +114,7 @@ class ReferenceModel:
         self.event_offset = event_offset
         self.min_cycle_s = min_cycle_s
         self.max_cycle_s = max_cycle_s
+        self.n_jobs = n_jobs
 
     # ------------------------------------------------------------------ fit
     def fit(self, samples: Samples, *, files: list[dict] | None = None, progress=None) -> "ReferenceModel":
@@ -125,36 +134,51 @@ class ReferenceModel:
         GaitDataError
             Fewer than 2 subjects, or a subject-phase with too few cycles.
         """
+        with single_threaded_blas():
+            return self._fit(samples, files, progress)
+
+    def _fit(self, samples: Samples, files: list[dict] | None, progress) -> "ReferenceModel":
         groups = sorted({(s, side) for s, side, _ in samples.groups()})
         if len({s for s, _ in groups}) < 2:
             raise GaitDataError(
                 f"training needs at least 2 healthy subjects with accepted cycles, found {len({s for s, _ in groups})}"
             )
         keys = samples.groups()
+        clock = time.perf_counter
+        self.timings_ = {}
+        t0 = clock()
         self.components_ = {}
         fits_by_group: dict[tuple[str, str], list[PhaseFit]] = {g: [] for g in groups}
-        for done, (subject, side, k) in enumerate(keys, start=1):
+        subsets = []
+        for subject, side, k in keys:
             sub = samples.subset(subject, side, k)
             if sub.n_cycles() < 3:
                 raise GaitDataError(
                     f"subject {subject!r} {side} phase {k} has {sub.n_cycles()} accepted cycles; "
                     "training needs at least 3 per subject"
                 )
-            (fit,) = fit_phases(sub, self.step1)
+            subsets.append(sub)
+        labels = [f"Step 1 {s} {side} phase {k}" for s, side, k in keys]
+        step1_fits = parallel_map(_fit_one, [(sub, self.step1, None) for sub in subsets], self.n_jobs, progress, labels)
+        for (subject, side, k), (fit,) in zip(keys, step1_fits):
             self.components_[(subject, side, k)] = fit.component
             fits_by_group[(subject, side)].append(fit)
-            if progress is not None:
-                progress(done, len(keys), f"Step 1 {subject} {side} phase {k}")
+        self.timings_["step1"] = clock() - t0
+        t0 = clock()
         # Step 2 (Eq. 7) on the pooled (x, u_ns) of every subset; groups = (subject, side)
         X = np.concatenate([f.X for g in groups for f in fits_by_group[g]])
         V = np.concatenate([f.V for g in groups for f in fits_by_group[g]])
         gid = np.concatenate([np.full(f.X.shape[0], i) for i, g in enumerate(groups) for f in fits_by_group[g]])
         self.policy_ = NullspacePolicy(self.n_rbf_step2, self.rel_reg, seed=self.seed).fit(X, V, gid)
         self.sigma2_ref_ = self.policy_.sigma2_
+        self.timings_["step2"] = clock() - t0
+        t0 = clock()
         # Eq. (3) baselines on the raw (x, u) of the same cohort
         U = np.concatenate([f.U for g in groups for f in fits_by_group[g]])
         self.linear_ = LinearTemplate().fit(X, U)
         self.rbf_ = RBFTemplate(self.n_rbf_step2, seed=self.seed).fit(X, U)
+        self.timings_["baselines"] = clock() - t0
+        t0 = clock()
         # a new subject's Step 1 uses, per phase, the median M chosen by cross-validation here
         self.score_n_rbf_ = {
             k: int(np.median([c.n_rbf for (_, _, kk), c in self.components_.items() if kk == k]))
@@ -163,13 +187,15 @@ class ReferenceModel:
         # leave-one-subject-out calibration: each subject scored exactly as a new subject would be
         # (Step 1 at score_n_rbf_), against Step 2 re-solved without the subject's share
         self.loso_ = []
-        for i, (subject, side) in enumerate(groups):
+        own = [samples.select((samples.subject == samples.subjects.index(s)) & (samples.side == side)) for s, side in groups]
+        own_fits = parallel_map(_fit_one, [(o, self.step1, self.score_n_rbf_) for o in own], self.n_jobs, progress,
+                                [f"calibration {s} {side}" for s, side in groups])
+        for i, ((subject, side), fits) in enumerate(zip(groups, own_fits)):
             pi_minus = self.policy_.without(i)
-            own = samples.select((samples.subject == samples.subjects.index(subject)) & (samples.side == side))
-            fits = fit_phases(own, self.step1, self.score_n_rbf_)
             apd = approximate_policy_difference(fits, pi_minus.predict, self.sigma2_ref_)
             self.loso_.append({"subject": subject, "side": side, "apd": apd.value, "apd_phase": list(apd.phase_values)})
         self.calibration_ = Calibration.from_scores([r["apd"] for r in self.loso_], self.z_threshold)
+        self.timings_["calibration"] = clock() - t0
         curves, starts = cycle_curves(samples)
         self.curves_ = {
             "mean": curves.mean(axis=0),
@@ -348,6 +374,60 @@ class ReferenceModel:
         model.n_phases_ = meta["n_phases"]
         model.score_n_rbf_ = {int(k): int(m) for k, m in meta["score_n_rbf"].items()}
         return model
+
+
+_BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def _fit_one(args) -> list[PhaseFit]:
+    """Worker: Step 1 and Eq. 10 for the phases of one sample set."""
+    samples, options, n_rbf = args
+    return fit_phases(samples, options, n_rbf)
+
+
+def parallel_map(fn, items: list, n_jobs: int, progress=None, labels: list[str] | None = None) -> list:
+    """``[fn(item) for item in items]`` on ``n_jobs`` worker processes, results in input order.
+
+    Every task is deterministic and independent, so the results equal the
+    serial ones; ``progress(done, total, label)`` is called as tasks finish.
+    """
+    total = len(items)
+    if n_jobs <= 1 or total <= 1:
+        out = []
+        for i, item in enumerate(items):
+            out.append(fn(item))
+            if progress is not None:
+                progress(i + 1, total, labels[i] if labels else "")
+        return out
+    import concurrent.futures as cf
+    import multiprocessing as mp
+    import os
+
+    results: list = [None] * total
+    # fresh interpreters with single-threaded BLAS: forked or multi-threaded BLAS pools
+    # oversubscribe the cores and run slower than serial
+    saved = {k: os.environ.get(k) for k in _BLAS_THREAD_VARS}
+    os.environ.update({k: "1" for k in _BLAS_THREAD_VARS})  # inherited by the workers as they start
+    pool = cf.ProcessPoolExecutor(max_workers=min(n_jobs, total), mp_context=mp.get_context("spawn"))
+    with pool:
+        try:
+            futures = {pool.submit(fn, item): i for i, item in enumerate(items)}
+        finally:
+            for k, v in saved.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
+        try:
+            for done, fut in enumerate(cf.as_completed(futures), start=1):
+                i = futures[fut]
+                results[i] = fut.result()
+                if progress is not None:
+                    progress(done, total, labels[i] if labels else "")
+        except BaseException:
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+    return results
 
 
 def _canonical_json(obj) -> bytes:

@@ -29,6 +29,8 @@ __all__ = [
 
 #: Upper bound on Lloyd iterations; k-means stops earlier once assignments repeat.
 _MAX_LLOYD_ITER = 300
+#: Most states :func:`fit_basis` clusters (evenly strided subsample beyond that).
+MAX_KMEANS_POINTS = 4000
 
 
 def _as_states(X: np.ndarray) -> np.ndarray:
@@ -209,7 +211,8 @@ def fit_basis(X: np.ndarray, n_centres: int, *, seed: int) -> RBFBasis:
     Parameters
     ----------
     X : array_like, shape (N, d)
-        States the basis should cover.
+        States the basis should cover; at most :data:`MAX_KMEANS_POINTS`
+        of them, evenly strided, are clustered.
     n_centres : int
         Requested M (fewer if ``X`` has fewer distinct rows, see
         :func:`kmeans_centres`).
@@ -222,6 +225,10 @@ def fit_basis(X: np.ndarray, n_centres: int, *, seed: int) -> RBFBasis:
         ``sigma2 = mean_centre_distance_sq(centres)``; with a single centre the
         features are identically 1 whatever the width, and ``sigma2 = 1`` is used.
     """
-    centres = kmeans_centres(X, n_centres, seed=seed)
+    X = _as_states(X)
+    # k-means on at most MAX_KMEANS_POINTS states, evenly strided: frames at 120 Hz are
+    # strongly correlated, and the centres only need to cover the visited states
+    step = -(-X.shape[0] // MAX_KMEANS_POINTS)
+    centres = kmeans_centres(X[::step], n_centres, seed=seed)
     sigma2 = mean_centre_distance_sq(centres) if centres.shape[0] > 1 else 1.0
     return RBFBasis(centres=centres, sigma2=sigma2)
