@@ -58,6 +58,8 @@ def discover(inputs: Iterable[str | Path]) -> list[Path]:
             found.extend(files)
         elif p.is_file():
             found.append(p)
+        elif p.exists():
+            raise GaitUsageError("not a regular file or directory (a FIFO, socket or device?)", file=str(p))
         else:
             raise GaitUsageError("no such file or directory", file=str(p))
     seen: set[Path] = set()

@@ -206,8 +206,12 @@ def leg_kinematics(
             file=rec.path,
             where="joints",
         )
-    if rec.n_frames == 0:
-        raise GaitDataError("no data frames; expected a recording of walking", file=rec.path)
+    if rec.n_frames < 2:
+        raise GaitDataError(
+            f"{rec.n_frames} data frame(s); expected a recording of walking (at least 2 frames for dq/dt)",
+            file=rec.path,
+            where="frames",
+        )
     hip = rec.joint_angle(hip_j)[:, FLEXION]
     knee = rec.joint_angle(knee_j)[:, FLEXION]
     _check_legs(rec, hip, knee, side)

@@ -332,7 +332,7 @@ class ReferenceModel:
             arrays = {n: np.array(np.load(io.BytesIO(b), allow_pickle=False)) for n, b in array_bytes.items()}
         except (ValueError, json.JSONDecodeError) as exc:
             raise GaitDataError(f"model contents unreadable ({exc})", file=path_s) from None
-        if meta.get("format") != "gaitcli-reference-model":
+        if not isinstance(meta, dict) or meta.get("format") != "gaitcli-reference-model":
             raise GaitDataError("not a gaitcli reference model", file=path_s, where="meta.json: format")
         if meta.get("schema_version") != SCHEMA_VERSION:
             raise GaitDataError(
@@ -340,7 +340,13 @@ class ReferenceModel:
                 file=path_s,
                 where="meta.json: schema_version",
             )
-        return cls._from_arrays(meta, arrays)
+        try:
+            return cls._from_arrays(meta, arrays)
+        except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
+            raise GaitDataError(
+                f"model contents incomplete or malformed ({type(exc).__name__}: {exc}); expected a file "
+                "written by gait train", file=path_s, where="meta.json",
+            ) from None
 
     @classmethod
     def _from_arrays(cls, meta: dict, arrays: dict[str, np.ndarray]) -> "ReferenceModel":
@@ -402,6 +408,8 @@ def parallel_map(fn, items: list, n_jobs: int, progress=None, labels: list[str] 
     import concurrent.futures as cf
     import multiprocessing as mp
     import os
+    import signal
+    import threading
 
     results: list = [None] * total
     # fresh interpreters with single-threaded BLAS: forked or multi-threaded BLAS pools
@@ -409,10 +417,15 @@ def parallel_map(fn, items: list, n_jobs: int, progress=None, labels: list[str] 
     saved = {k: os.environ.get(k) for k in _BLAS_THREAD_VARS}
     os.environ.update({k: "1" for k in _BLAS_THREAD_VARS})  # inherited by the workers as they start
     pool = cf.ProcessPoolExecutor(max_workers=min(n_jobs, total), mp_context=mp.get_context("spawn"))
+    # workers inherit SIGINT ignored: Ctrl-C (sent to the whole process group) is the parent's
+    # to handle, so no worker prints a KeyboardInterrupt traceback
+    sigint = signal.signal(signal.SIGINT, signal.SIG_IGN) if threading.current_thread() is threading.main_thread() else None
     with pool:
         try:
             futures = {pool.submit(fn, item): i for i, item in enumerate(items)}
         finally:
+            if sigint is not None:
+                signal.signal(signal.SIGINT, sigint)
             for k, v in saved.items():
                 if v is None:
                     os.environ.pop(k, None)
@@ -425,6 +438,8 @@ def parallel_map(fn, items: list, n_jobs: int, progress=None, labels: list[str] 
                 if progress is not None:
                     progress(done, total, labels[i] if labels else "")
         except BaseException:
+            for proc in list((getattr(pool, "_processes", None) or {}).values()):
+                proc.terminate()  # stop the running fits now, not after they finish
             pool.shutdown(wait=False, cancel_futures=True)
             raise
     return results

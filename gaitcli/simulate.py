@@ -49,9 +49,15 @@ policy and is written to the ground truth):
   runs counter-clockwise in the ``(q1, q2)`` plane; the paper's ``-2`` opposes
   the gait and no stance phase ends.
 * Sinusoid (Sec. 5.2.1): ``pi = a sin(x* - x)`` elementwise with
-  ``a = diag(3, 5)`` rad/s.  The paper prints ``-sin(x* - x)``, which makes the
+  ``a = diag(2, 7)`` rad/s.  The paper prints ``-sin(x* - x)``, which makes the
   "nullspace target" ``x*`` a repeller and stalls every stance phase; with unit
-  amplitude the stance phase is too slow for the cadences of Sec. 6.1.1.
+  amplitude the stance phase is too slow for the cadences of Sec. 6.1.1.  The
+  amplitudes differ from the linear policy's ``beta = diag(2.5, 4.0)`` on
+  purpose (weaker hip, much stronger knee), so the abnormal walker differs from
+  the healthy one in its policy and not only in the nonlinearity of ``sin``
+  (with ``diag(3, 5)`` the true constrained difference was under 0.01 of the
+  reference variance; with ``diag(2, 7)`` it is about 0.12).  It walks at all
+  five cadences for S1-S7 and 10 seeds (350 trials, 0 failures).
 * End-effector constraints: in stance (phase 1) ``A_1 = n J(x)`` with
   ``n = [cos s, sin s]`` for the slope ``s`` -- the horizontal foot task of Sec. 3.2.2
   tilted by the slope -- and ``b_1 = omega_1 (n . r(x*_1) - n . r(x))``; phases 2
@@ -59,6 +65,15 @@ policy and is written to the ground truth):
   foot-space tasks in the swing phases no phase-2/3 end condition was reached for
   any gain tried (the knee never reaches ``x2^min``, or the swing foot never comes
   down to ``r2^0``).
+* Targets: ``WalkerDesign.target_deg`` (default Table II's ``x*_k``) and
+  ``relative_target_gain`` ``kappa_k`` (default 0): per cycle the targets are
+  ``x*_k + kappa_k (x^0 - x_ref)`` plus noise, ``x^0`` the cycle's own start posture.
+  They are recorded in the ground truth (``design``).  Known open problems of the
+  default design: phases 2-3 carry almost no nullspace motion
+  (``|u_ns|^2/|u|^2`` ~0.001-0.01; note ``u_ns = N_k u`` is the observed velocity's
+  part orthogonal to ``A_k``, so this is a property of the gait's shape), cycles
+  alternate long/short (the heel-strike return map has slope below -1), and the
+  sinusoid is close to the linear policy near ``x*``.
 
 Both legs: the right leg is an independent simulation of the same subject and
 cadence with its own random stream, shifted by half a nominal cycle: its
@@ -270,7 +285,7 @@ class SinusoidPolicy:
         Nullspace target ``x*`` in degrees.
     """
 
-    amplitude: tuple[float, float] = (3.0, 5.0)
+    amplitude: tuple[float, float] = (2.0, 7.0)
     target_deg: tuple[float, float] = COMFORT_DEG
     name: str = field(default="sinusoid", init=False)
 
@@ -307,6 +322,16 @@ class WalkerDesign:
     ----------
     phase_gain : (float, float, float)
         ``c_k`` in ``omega_k = c_k omega``.
+    target_deg : 3 x (float, float)
+        Nominal task-space targets ``x*_k`` (degrees); for the joint rows only
+        ``rho*_k = A_k x*_k`` matters.
+    relative_target_gain : (float, float, float)
+        ``kappa_k``: at every heel strike the targets are
+        ``x*_k + kappa_k (x^0 - x_ref)`` (plus noise), ``x^0`` the cycle's own start
+        posture, so a longer or shorter step shifts the targets with it (a lever on
+        the slope of the cycle-to-cycle return map; default 0 = fixed targets).
+    target_ref_deg : (float, float)
+        ``x_ref`` of ``relative_target_gain``.
     initial_deg : (float, float)
         Nominal state ``(q1, q2)`` at the trial's first heel strike.
     initial_sd_deg : float
@@ -329,6 +354,9 @@ class WalkerDesign:
     """
 
     phase_gain: tuple[float, float, float] = (0.10336, 0.59410, 5.69230)
+    target_deg: tuple[tuple[float, float], ...] = tuple(map(tuple, TABLE_II_TARGET_DEG.tolist()))
+    relative_target_gain: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    target_ref_deg: tuple[float, float] = (-70.0, -5.0)
     initial_deg: tuple[float, float] = (-70.0, -5.0)
     initial_sd_deg: float = 0.5
     knee_max_flexion_deg: float = 65.0
@@ -341,6 +369,24 @@ class WalkerDesign:
 
 
 DESIGN = WalkerDesign()
+
+
+def design_params(design: WalkerDesign) -> dict:
+    """Task targets and variation of ``design`` for the ground truth (deviations from Table II)."""
+    tgt = np.asarray(design.target_deg, float)
+    return {
+        "task_target_x_deg": tgt.tolist(),
+        "task_target_rho_deg": np.round(np.sum(TABLE_II_A * tgt, axis=1), 6).tolist(),
+        "relative_target_gain": list(design.relative_target_gain),
+        "target_ref_deg": list(design.target_ref_deg),
+        "knee_max_flexion_deg": design.knee_max_flexion_deg,
+        "knee_max_sd_deg": design.knee_max_sd_deg,
+        "target_sd_deg": design.target_sd_deg,
+        "omega_cv": design.omega_cv,
+        "initial_deg": list(design.initial_deg),
+        "note": "per cycle x*_k = task_target_x + kappa_k (x^0 - target_ref) + noise; "
+                "the default task_target_x is Table II's",
+    }
 
 
 @dataclass(frozen=True)
@@ -413,7 +459,9 @@ class _Legs:
 def _draw_cycle(legs: _Legs, i: int, design: WalkerDesign, nk: np.ndarray | None) -> None:
     """Per-cycle variation of Sec. 4.5.1 for leg ``i`` (targets, omega, x2^min)."""
     rng = legs.rngs[i]
-    target = np.deg2rad(TABLE_II_TARGET_DEG)
+    target = np.deg2rad(np.asarray(design.target_deg, float))
+    kappa = np.asarray(design.relative_target_gain, float)[:, None]
+    target = target + kappa * (legs.x[i] - np.deg2rad(design.target_ref_deg))
     omega, kmax = legs.omega[i], design.knee_max_flexion_deg
     if rng is not None:
         target = target + rng.normal(0.0, design.target_sd_deg * DEG, size=(3, 2))
@@ -725,6 +773,8 @@ class SimulatedTrial:
     right_shift_frames : int
         The right leg's simulation frame of recording frame 0.
     left, right : SideTrajectory
+    design : dict
+        Task targets and per-cycle variation of the walker (:func:`design_params`).
     """
 
     name: str
@@ -741,6 +791,7 @@ class SimulatedTrial:
     right_shift_frames: int
     left: SideTrajectory
     right: SideTrajectory
+    design: dict = field(default_factory=dict)
 
     @property
     def n_frames(self) -> int:
@@ -823,7 +874,7 @@ def _simulate_batch(specs: list[tuple[Subject, float, int]], *, n_cycles: int, p
             name=f"{subject.label}_c{cadence:g}", subject=subject, cadence_spm=float(cadence), rate_hz=rate_hz,
             n_cycles=n_cycles, policy=policy.params(), constraints=constraints.params(design), omega=float(omega),
             phase_gain=design.phase_gain, walking_speed_m_s=0.0, seed=seed, right_shift_frames=shift,
-            left=left, right=right,
+            left=left, right=right, design=design_params(design),
         )  # fmt: skip
         out.append(replace(trial, walking_speed_m_s=walking_speed(trial)))
     return out
@@ -1077,6 +1128,7 @@ def truth_dict(trial: SimulatedTrial) -> dict:
         "constraints": trial.constraints,
         "omega_per_s": trial.omega,
         "phase_gain": list(trial.phase_gain),
+        "design": trial.design,
         "walking_speed_m_s": trial.walking_speed_m_s,
         "seed": trial.seed,
         "right_shift_frames": trial.right_shift_frames,

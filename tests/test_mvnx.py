@@ -117,7 +117,7 @@ def test_wrong_namespace(mvnx_factory):
 
 def test_duplicated_frame_index(mvnx_factory):
     path, _ = mvnx_factory(n=6)
-    path.write_bytes(path.read_bytes().replace(b'index="3"', b'index="2"'))
+    path.write_bytes(path.read_bytes().replace(b'index="3" tc', b'index="2" tc'))  # the frame, not a contactDefinition
     with pytest.raises(GaitDataError, match="frame 2: frame index 2 is duplicated"):
         read_mvnx(path)
 

@@ -11,7 +11,17 @@ skipped; ``normal`` frames are data.  The time axis is ``index / frameRate``
 XML safety: entities are never resolved, no DTD is loaded, no network access
 is made and huge text nodes are refused (lxml's ``huge_tree=False`` limit),
 all passed to ``iterparse`` itself.  A document whose DOCTYPE declares
-entities is refused before parsing.
+entities, an internal subset or an external DTD is refused: by a scan of the
+first 64 KB before parsing and, for a DOCTYPE further in or in another
+encoding, from the parsed document information at the first frame.  libxml2's
+entity amplification limit stops an entity bomb.
+
+Hostile input is bounded, not trusted: between two frames at most
+:data:`MAX_GAP_BYTES` bytes and :data:`MAX_GAP_MARKUP` ``<`` may be read (a
+comment, CDATA section, attribute or run of stray elements larger than that is
+refused before it is held in memory), per-frame text is converted in chunks of
+bounded size, and every read, decompression or parser error becomes a
+:class:`~gaitcli.errors.GaitDataError` naming the file and the place.
 """
 
 from __future__ import annotations
@@ -19,6 +29,7 @@ from __future__ import annotations
 import gzip
 import io
 import re
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import BinaryIO, Iterable
@@ -26,12 +37,13 @@ from typing import BinaryIO, Iterable
 import numpy as np
 from lxml import etree
 
-from gaitcli.errors import GaitDataError
+from gaitcli.errors import GaitDataError, GaitUsageError
 from gaitcli.recording import LEG_SEGMENTS, Recording, RecordingMeta
 
 NS = "http://www.xsens.com/mvn/mvnx"
 _T = "{" + NS + "}"
 FRAME_TAG = _T + "frame"
+FRAMES_TAG = _T + "frames"
 HEADER_FRAME_TYPES = frozenset({"identity", "tpose", "tpose-isb", "npose"})
 
 #: Per-frame channels this reader understands and their values per item.
@@ -41,6 +53,22 @@ DEFAULT_CHANNELS = tuple(CHANNELS)
 _PROLOG_BYTES = 1 << 16
 _COMMENT = re.compile(rb"<!--.*?-->", re.DOTALL)
 _CHUNK_FRAMES = 512
+#: Flush a chunk of channel texts early once it holds this many characters.
+_CHUNK_CHARS = 4 << 20
+
+#: Most bytes read between two frames (and before the first, after the last).
+MAX_GAP_BYTES = 16 << 20
+#: Most ``<`` (elements, comments, ...) read between two frames, counted past ``_COUNT_AFTER`` bytes.
+MAX_GAP_MARKUP = 100_000
+_COUNT_AFTER = 1 << 20
+#: Accepted ``frameRate`` range in Hz.
+FRAME_RATE_RANGE = (1.0, 10_000.0)
+#: Largest accepted ``|index|`` (frame numbers are int64; time = index / rate).
+MAX_INDEX = 10**15
+
+_FLOAT = re.compile(r"[+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
+_ENTITY_WORDS = ("entity", "entities", "pereference", "amplification")
+_LXML_OK = etree.LXML_VERSION >= (6, 1)
 
 
 def open_binary(path: str | Path) -> BinaryIO:
@@ -49,53 +77,124 @@ def open_binary(path: str | Path) -> BinaryIO:
     try:
         raw = path.open("rb")
     except OSError as exc:
-        raise GaitDataError(f"cannot open: {exc.strerror or exc}", file=str(path)) from exc
-    head = raw.read(2)
-    raw.seek(0)
+        raise GaitDataError(f"cannot open: {exc.strerror or exc}", file=str(path)) from None
+    try:
+        head = raw.peek(2)[:2]  # no seek: works on pipes too
+    except OSError as exc:
+        raw.close()
+        raise GaitDataError(f"cannot read: {exc.strerror or exc}", file=str(path)) from None
     if head == b"\x1f\x8b":
         return gzip.GzipFile(fileobj=raw, mode="rb")  # type: ignore[return-value]
     return raw
 
 
-def _check_prolog(stream: BinaryIO, path: str) -> BinaryIO:
-    """Refuse a DOCTYPE that declares entities; return a stream positioned at 0."""
+def _check_prolog(stream: BinaryIO, path: str) -> "_Guarded":
+    """Refuse an unsafe DOCTYPE in the first 64 KB; return the guarded stream from byte 0."""
     try:
         head = stream.read(_PROLOG_BYTES)
-    except (OSError, EOFError, gzip.BadGzipFile) as exc:
-        raise GaitDataError(f"cannot read: {exc}", file=path) from exc
+    except (OSError, EOFError, zlib.error) as exc:
+        stream.close()
+        raise _read_error(exc, path) from None
+    if not head:
+        stream.close()
+        raise GaitDataError("file is empty (0 bytes); expected an MVNX export", file=path)
     visible = _COMMENT.sub(b"", head)
     if b"<!DOCTYPE" in visible:
         doctype = visible[visible.index(b"<!DOCTYPE"):]
         if b"<!ENTITY" in doctype or re.search(rb"<!DOCTYPE[^>\[]*(SYSTEM|PUBLIC)", doctype):
-            raise GaitDataError(
-                "DOCTYPE declares entities or an external DTD; refused for safety "
-                "(expected a plain MVNX export)",
-                file=path,
-                where="prolog",
-            )
-    return _Prefixed(head, stream)  # type: ignore[return-value]
+            stream.close()
+            raise _unsafe_doctype(path, "declares entities or an external DTD")
+        if re.match(rb"<!DOCTYPE[^>\[]*\[", doctype):
+            stream.close()
+            raise _unsafe_doctype(path, "has an internal subset")
+    return _Guarded(head, stream, path)
 
 
-class _Prefixed(io.RawIOBase):
-    """A read-only stream: ``prefix`` bytes followed by the rest of ``stream``."""
+def _unsafe_doctype(path: str, what: str) -> GaitDataError:
+    return GaitDataError(
+        f"DOCTYPE {what}; refused for safety (expected a plain MVNX export without DTD)",
+        file=path,
+        where="prolog",
+    )
 
-    def __init__(self, prefix: bytes, stream: BinaryIO):
+
+def _check_docinfo(elem: etree._Element, path: str) -> None:
+    """The parser's view of the DOCTYPE (catches one past 64 KB or in UTF-16)."""
+    info = elem.getroottree().docinfo
+    if info.system_url or info.public_id:
+        raise _unsafe_doctype(path, "declares entities or an external DTD")
+    dtd = info.internalDTD
+    if dtd is not None:
+        if next(dtd.iterentities(), None) is not None:
+            raise _unsafe_doctype(path, "declares entities or an external DTD")
+        if next(dtd.iterelements(), None) is not None or dtd.system_url or dtd.external_id:
+            raise _unsafe_doctype(path, "has an internal subset")
+
+
+def _read_error(exc: BaseException, path: str, last: list[int] | None = None) -> GaitDataError:
+    """A read / decompression failure as a one-line data error."""
+    after = f" after frame {last[-1]}" if last else ""
+    if isinstance(exc, (EOFError, zlib.error, gzip.BadGzipFile)) or type(exc).__module__ == "gzip":
+        what = f"corrupt or truncated gzip data{after} ({_short(exc)}); expected a complete .mvnx.gz"
+    elif isinstance(exc, IsADirectoryError):
+        what = "is a directory; expected an MVNX file"
+    else:
+        what = f"cannot read{after} ({getattr(exc, 'strerror', None) or _short(exc)}); file truncated or corrupt"
+    return GaitDataError(what, file=path)
+
+
+class _Guarded(io.RawIOBase):
+    """A read-only stream: ``prefix`` bytes, then the rest of ``stream``, within limits.
+
+    The reader zeroes ``gap_bytes`` at every frame; between two frames at most
+    :data:`MAX_GAP_BYTES` bytes may be read, and past the first
+    ``_COUNT_AFTER`` bytes at most :data:`MAX_GAP_MARKUP` ``<``; otherwise
+    :class:`GaitDataError` is raised from ``read`` (lxml re-raises it).
+    """
+
+    def __init__(self, prefix: bytes, stream: BinaryIO, path: str):
         self._prefix = prefix
         self._stream = stream
+        self._path = path
+        self.gap_bytes = 0  # reset by the reader at every frame
+        self.gap_markup = 0
+        self.last: object = None  # the last frame index (or header frame type) read
 
     def readable(self) -> bool:
         return True
 
     def read(self, size: int = -1) -> bytes:
+        if size is None or size < 0:
+            size = 1 << 16
         if self._prefix:
-            if size < 0 or size >= len(self._prefix):
-                out, self._prefix = self._prefix, b""
-                if size < 0:
-                    return out + self._stream.read()
-                return out + self._stream.read(size - len(out))
             out, self._prefix = self._prefix[:size], self._prefix[size:]
-            return out
-        return self._stream.read(size)
+        else:
+            out = self._stream.read(size)
+        gap = self.gap_bytes = self.gap_bytes + len(out)
+        if gap > _COUNT_AFTER:  # only an unusually long stretch without a frame is counted
+            self.gap_markup += out.count(b"<")
+            if gap > MAX_GAP_BYTES or self.gap_markup > MAX_GAP_MARKUP:
+                self._refuse()
+        return out
+
+    def _refuse(self) -> None:
+        limit = (
+            f"{MAX_GAP_BYTES >> 20} MB of text or markup"
+            if self.gap_bytes > MAX_GAP_BYTES
+            else f"{MAX_GAP_MARKUP} tags"
+        )
+        last = self.last
+        where = (
+            "before the first frame" if last is None
+            else f"after header frame {last!r}" if isinstance(last, str)
+            else f"after frame {last}"
+        )
+        raise GaitDataError(
+            f"more than {limit} without a complete <frame>; refused (expected an MVNX "
+            "export: a small header, then <frame> elements of a few KB each)",
+            file=self._path,
+            where=where,
+        )
 
     def close(self) -> None:
         self._stream.close()
@@ -115,6 +214,10 @@ class _Channel:
     columns: np.ndarray | None
     texts: list
     arrays: list
+
+    def __post_init__(self) -> None:
+        #: Longest accepted text: 64 characters per number plus slack (bounds memory).
+        self.max_chars = 64 * self.width + 4096
 
     def flush(self, frames: list[int], path: str) -> None:
         if not self.texts:
@@ -162,6 +265,32 @@ def _is_float(token: str) -> bool:
     return True
 
 
+def _parse_int(text: str) -> int | None:
+    """A plain decimal integer (ASCII digits, optional sign), or None."""
+    digits = text[1:] if text[:1] in ("-", "+") else text
+    if not (digits.isascii() and digits.isdigit()):
+        return None
+    return int(text)
+
+
+def _show(text, limit: int = 20) -> str:
+    """An attribute value for a message: repr, shortened."""
+    if text is None:
+        return "missing"
+    return repr(text if len(text) <= limit else text[:limit] + "...")
+
+
+def _check_unique(labels: tuple[str, ...], kind: str, path: str) -> None:
+    if len(set(labels)) != len(labels):
+        seen: set[str] = set()
+        dup = next(x for x in labels if x in seen or seen.add(x))  # type: ignore[func-returns-value]
+        raise GaitDataError(
+            f"{kind} label {_show(dup, 40)} appears twice, expected unique labels",
+            file=path,
+            where="subject",
+        )
+
+
 def _parse_header(root: etree._Element, path: str) -> dict:
     """Metadata from everything before ``<frames>`` (a small part of the file)."""
     if root.tag != _T + "mvnx":
@@ -179,15 +308,14 @@ def _parse_header(root: etree._Element, path: str) -> dict:
     if subject is None:
         raise GaitDataError("no <subject> element before the frames", file=path)
     rate = subject.get("frameRate")
-    try:
-        rate_hz = float(rate)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
+    lo, hi = FRAME_RATE_RANGE
+    rate_hz = float(rate) if rate is not None and _FLOAT.fullmatch(rate) else float("nan")
+    if not lo <= rate_hz <= hi:
         raise GaitDataError(
-            f"frameRate is {rate!r}, expected a positive number", file=path, where="subject"
-        ) from None
-    if not np.isfinite(rate_hz) or rate_hz <= 0:
-        raise GaitDataError(
-            f"frameRate is {rate!r}, expected a positive number", file=path, where="subject"
+            f"frameRate is {_show(rate)}, expected a positive number "
+            f"(a sampling rate of {lo:g} to {hi:g} Hz)",
+            file=path,
+            where="subject",
         )
     info["frame_rate_hz"] = rate_hz
     info["subject_label"] = subject.get("label", "")
@@ -204,26 +332,47 @@ def _parse_header(root: etree._Element, path: str) -> dict:
                 pos = point.find(_T + "pos_s")
             if pos is not None and pos.text:
                 try:
-                    seg_points[point.get("label", "")] = np.array(pos.text.split(), dtype=float)
+                    offset = np.array(pos.text.split(), dtype=float)
                 except ValueError:
+                    offset = None
+                if offset is None or offset.shape != (3,) or not np.isfinite(offset).all():
                     raise GaitDataError(
-                        f"point offset {pos.text.strip()[:40]!r} is not 3 numbers",
+                        f"point offset {_show(pos.text.strip(), 40)} is not 3 finite numbers",
                         file=path,
                         where=f"segment {label}: point {point.get('label')}",
-                    ) from None
+                    )
+                seg_points[point.get("label", "")] = offset
         points[label] = seg_points
     info["segments"] = tuple(segments)
     info["points"] = points
     info["joints"] = tuple(j.get("label", "") for j in subject.iterfind(f"{_T}joints/{_T}joint"))
+    for kind, labels in (("segment", info["segments"]), ("joint", info["joints"])):
+        _check_unique(labels, kind, path)
     contacts = subject.find(_T + "footContactDefinition")
     if contacts is None:
         info["contact_labels"] = None
     else:
-        defs = sorted(
-            (int(c.get("index", i)), c.get("label", ""))
-            for i, c in enumerate(contacts.iterfind(_T + "contactDefinition"))
-        )
-        info["contact_labels"] = tuple(label for _, label in defs)
+        defs = list(contacts.iterfind(_T + "contactDefinition"))
+        order = []
+        for i, c in enumerate(defs):
+            text = c.get("index")
+            index = _parse_int(text) if text is not None else i
+            if index is None or not 0 <= index < len(defs):
+                raise GaitDataError(
+                    f"index is {_show(text)}, expected an integer 0 to {len(defs) - 1}",
+                    file=path,
+                    where=f"footContactDefinition: contactDefinition {_show(c.get('label', ''))}",
+                )
+            order.append((index, c.get("label", "")))
+        order.sort()
+        if len({i for i, _ in order}) != len(order):
+            raise GaitDataError(
+                "two contactDefinition elements share an index, expected each index once",
+                file=path,
+                where="footContactDefinition",
+            )
+        info["contact_labels"] = tuple(label for _, label in order)
+        _check_unique(info["contact_labels"], "contactDefinition", path)
     return info
 
 
@@ -257,13 +406,39 @@ def read_mvnx(
         non-numeric value, duplicated or decreasing frame index.
     """
     path_s = str(path)
+    if not _LXML_OK:
+        raise GaitUsageError(
+            f"lxml {etree.__version__} resolves external entities in iterparse (CVE-2026-41066); "
+            "expected lxml >= 6.1 (pip install -U lxml)"
+        )
     wanted = tuple(c for c in channels if c in CHANNELS)
     keep_segments = tuple(segments)
     stream = _check_prolog(open_binary(path), path_s)
+    try:
+        info, frames, chans, n_headers = _read_frames(stream, path_s, wanted, keep_segments)
+    except GaitDataError:
+        raise
+    except MemoryError:
+        raise GaitDataError("out of memory while reading; expected an MVNX export that fits in memory",
+                            file=path_s) from None
+    finally:
+        stream.close()
+    if not frames:
+        raise GaitDataError(
+            f"<frames> holds no normal frames ({n_headers} header frames only); "
+            "expected recorded data frames",
+            file=path_s,
+            where="frames",
+        )
+    return _build(path_s, info, frames, chans, keep_segments)
+
+
+def _read_frames(stream: _Guarded, path_s: str, wanted: tuple[str, ...], keep_segments: tuple[str, ...]):
+    """The parse loop of :func:`read_mvnx`: (header info, frame indices, channels, header frames)."""
     context = etree.iterparse(
         stream,
         events=("end",),
-        tag=(FRAME_TAG, _T + "frames"),
+        tag=(FRAME_TAG, FRAMES_TAG),
         resolve_entities=False,
         load_dtd=False,
         no_network=True,
@@ -273,36 +448,60 @@ def read_mvnx(
     )
     info: dict | None = None
     chans: dict[str, _Channel] = {}
-    lookups: list[tuple[str, str]] = []
+    lookups: list[tuple[str, str, _Channel]] = []
     frames: list[int] = []
     chunk_frames: list[int] = []
+    chunk_chars = 0
     seg_index: list[int] = []
     frame_no = -1
+    n_headers = 0
+    frames_elem = None
     try:
         for _, elem in context:
+            parent = elem.getparent()
             if elem.tag != FRAME_TAG:
+                if info is None and parent is not None:
+                    _check_docinfo(elem, path_s)
+                    _parse_header(_root_of(elem), path_s)  # an empty <frames/>: header errors first
                 continue
-            if info is None:
+            if parent is not frames_elem:
+                if info is not None or parent is None or parent.tag != FRAMES_TAG:
+                    raise _misplaced(parent, frames, frame_no, path_s, info is not None)
+                frames_elem = parent
+                _check_docinfo(elem, path_s)
                 info = _parse_header(_root_of(elem), path_s)
+                if parent.getparent() is None or parent.getparent().tag != _T + "subject":
+                    raise GaitDataError("<frames> is not inside <subject>; expected mvnx/subject/frames",
+                                        file=path_s, where="frames")
                 seg_index = [info["segments"].index(s) for s in keep_segments if s in info["segments"]]
                 chans = {
                     c: _Channel(c, _channel_width(c, info, path_s), _columns(c, seg_index), [], [])
                     for c in wanted
                     if not (c == "footContacts" and info["contact_labels"] is None)
                 }
-                lookups = [(c, _T + c) for c in chans]
+                lookups = [(c, _T + c, ch) for c, ch in chans.items()]
             ftype = elem.get("type", "normal")
             if ftype in HEADER_FRAME_TYPES:
-                _release(elem)
+                n_headers += 1
+                stream.gap_bytes = stream.gap_markup = 0
+                stream.last = ftype
+                _release(elem, parent)
                 continue
             frame_no += 1
             idx_text = elem.get("index")
-            try:
-                index = int(idx_text) if idx_text is not None else frame_no
-            except ValueError:
+            if idx_text is None:
+                index = frame_no
+            elif idx_text.isdigit() and idx_text.isascii() and len(idx_text) < 16:
+                index = int(idx_text)  # the usual case, fast
+            else:
+                index = _parse_int(idx_text)
+            if index is None or not -MAX_INDEX <= index <= MAX_INDEX:
                 raise GaitDataError(
-                    f"index {idx_text!r} is not an integer", file=path_s, where=f"frame {frame_no}"
-                ) from None
+                    f"index {_show(idx_text)} is not an integer (expected a frame number of at most "
+                    f"{len(str(MAX_INDEX)) - 1} digits)",
+                    file=path_s,
+                    where=f"frame {frame_no}" + (f" (after frame {frames[-1]})" if frames else ""),
+                )
             if frames and index <= frames[-1]:
                 what = "duplicated" if index == frames[-1] else "decreasing"
                 raise GaitDataError(
@@ -310,7 +509,7 @@ def read_mvnx(
                     file=path_s,
                     where=f"frame {index}",
                 )
-            for name, tag in lookups:
+            for name, tag, ch in lookups:
                 text = elem.findtext(tag)
                 if text is None:
                     raise GaitDataError(
@@ -318,34 +517,82 @@ def read_mvnx(
                         file=path_s,
                         where=f"frame {index}",
                     )
-                chans[name].texts.append(text)
+                if len(text) > ch.max_chars:
+                    raise GaitDataError(
+                        f"text is {len(text)} characters long, expected {ch.width} numbers "
+                        f"(at most {ch.max_chars} characters)",
+                        file=path_s,
+                        where=f"frame {index}: {name}",
+                    )
+                ch.texts.append(text)
+                chunk_chars += len(text)
             frames.append(index)
             chunk_frames.append(index)
-            if len(chunk_frames) >= _CHUNK_FRAMES:
+            if len(chunk_frames) >= _CHUNK_FRAMES or chunk_chars > _CHUNK_CHARS:
                 for ch in chans.values():
                     ch.flush(chunk_frames, path_s)
                 chunk_frames = []
-            _release(elem)
-    except etree.XMLSyntaxError as exc:
-        where = f"line {exc.lineno}" if getattr(exc, "lineno", None) else None
-        last = f" after frame {frames[-1]}" if frames else ""
+                chunk_chars = 0
+            stream.gap_bytes = stream.gap_markup = 0
+            stream.last = index
+            _release(elem, parent)
+    except etree.LxmlError as exc:
+        raise _xml_error(exc, frames, path_s) from None
+    except UnicodeError as exc:
         raise GaitDataError(
-            f"not well-formed XML{last} ({_short(exc)}); expected a complete MVNX export",
+            f"text is not valid in the declared encoding ({_short(exc)}); expected UTF-8 MVNX",
             file=path_s,
-            where=where,
+            where=f"after frame {frames[-1]}" if frames else None,
         ) from None
-    except (OSError, EOFError, gzip.BadGzipFile) as exc:
-        raise GaitDataError(f"cannot read ({exc}); file truncated or corrupt", file=path_s) from None
-    finally:
-        stream.close()
+    except (OSError, EOFError, zlib.error) as exc:
+        raise _read_error(exc, path_s, frames) from None
     if info is None:
         root = getattr(context, "root", None)
         if root is not None and root.tag != _T + "mvnx":
             _parse_header(root, path_s)  # raises with the root's name and namespace
+        if root is not None:
+            _check_docinfo(root, path_s)
+            _parse_header(root, path_s)  # missing <subject> or frameRate first
         raise GaitDataError("no <frame> elements found; expected an MVNX export", file=path_s)
     for ch in chans.values():
         ch.flush(chunk_frames, path_s)
-    return _build(path_s, info, frames, chans, keep_segments)
+    return info, frames, chans, n_headers
+
+
+def _xml_error(exc: Exception, frames: list[int], path: str) -> GaitDataError:
+    """lxml's parse error as a one-line message; entity problems said plainly."""
+    lineno = getattr(exc, "lineno", None)
+    where = f"line {lineno}" if lineno else None
+    last = f" after frame {frames[-1]}" if frames else ""
+    text = _short(exc)
+    if "XML_PARSE_HUGE" in text or " too big" in text or " too long" in text:
+        return GaitDataError(
+            f"size limit exceeded{last} ({text}); refused (expected an MVNX export with text "
+            "nodes and names well under 10 MB and nesting under 256 levels)",
+            file=path,
+            where=where,
+        )
+    if any(w in text.lower() for w in _ENTITY_WORDS):
+        return GaitDataError(
+            f"entity reference or declaration refused{last} ({text}); expected a plain MVNX export "
+            "without entities",
+            file=path,
+            where=where,
+        )
+    return GaitDataError(
+        f"not well-formed XML{last} ({text}); expected a complete MVNX export", file=path, where=where
+    )
+
+
+def _misplaced(parent, frames: list[int], frame_no: int, path: str, started: bool) -> GaitDataError:
+    """A <frame> outside the (first) <frames> element."""
+    name = "the document" if parent is None else f"<{etree.QName(parent).localname}>"
+    if started and parent is not None and parent.tag == FRAMES_TAG:
+        what = "a second <frames> block (another subject?); expected a single-subject export"
+    else:
+        what = f"<frame> inside {name}; expected frames only inside mvnx/subject/frames"
+    where = f"after frame {frames[-1]}" if frames else f"frame {frame_no + 1}"
+    return GaitDataError(what, file=path, where=where)
 
 
 def _short(exc: Exception) -> str:
@@ -379,10 +626,9 @@ def _columns(name: str, seg_index: list[int]) -> np.ndarray | None:
     return np.array([i * w + j for i in seg_index for j in range(w)], dtype=np.intp)
 
 
-def _release(elem: etree._Element) -> None:
+def _release(elem: etree._Element, parent: etree._Element | None) -> None:
     """Free a processed frame and everything before it (constant memory)."""
     elem.clear(keep_tail=False)
-    parent = elem.getparent()
     if parent is not None:
         while elem.getprevious() is not None:
             del parent[0]
