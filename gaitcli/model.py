@@ -409,23 +409,20 @@ def parallel_map(fn, items: list, n_jobs: int, progress=None, labels: list[str] 
     import multiprocessing as mp
     import os
     import signal
-    import threading
 
     results: list = [None] * total
     # fresh interpreters with single-threaded BLAS: forked or multi-threaded BLAS pools
     # oversubscribe the cores and run slower than serial
     saved = {k: os.environ.get(k) for k in _BLAS_THREAD_VARS}
     os.environ.update({k: "1" for k in _BLAS_THREAD_VARS})  # inherited by the workers as they start
-    pool = cf.ProcessPoolExecutor(max_workers=min(n_jobs, total), mp_context=mp.get_context("spawn"))
-    # workers inherit SIGINT ignored: Ctrl-C (sent to the whole process group) is the parent's
-    # to handle, so no worker prints a KeyboardInterrupt traceback
-    sigint = signal.signal(signal.SIGINT, signal.SIG_IGN) if threading.current_thread() is threading.main_thread() else None
+    # workers ignore SIGINT: Ctrl-C (sent to the whole process group) is the parent's to
+    # handle, so no worker prints a KeyboardInterrupt traceback
+    pool = cf.ProcessPoolExecutor(max_workers=min(n_jobs, total), mp_context=mp.get_context("spawn"),
+                                  initializer=signal.signal, initargs=(signal.SIGINT, signal.SIG_IGN))
     with pool:
         try:
             futures = {pool.submit(fn, item): i for i, item in enumerate(items)}
         finally:
-            if sigint is not None:
-                signal.signal(signal.SIGINT, sigint)
             for k, v in saved.items():
                 if v is None:
                     os.environ.pop(k, None)

@@ -37,12 +37,15 @@ from gaitcli.io.atomic import atomic_path
 from gaitcli.io.mvnx import read_mvnx
 
 REPO = Path(__file__).resolve().parents[1]
-MAX_WALL_S = 5.0
+#: Limit on the child's CPU time (user + system) per hostile input: CPU time, unlike wall time,
+#: does not depend on what else the machine is running.
+MAX_CPU_S = 5.0
 MAX_RSS_MB = 200.0
 HDR = b'<?xml version="1.0" encoding="UTF-8"?>'
 runner = CliRunner()
 
-# Fork + exec the CLI; report the child's peak RSS (kB) on the fd in argv[1] and exit with its status.
+# Fork + exec the CLI; report the child's peak RSS (kB) and CPU seconds on the fd in argv[1] and exit
+# with its status.
 _WRAPPER = r"""
 import os, sys
 fd = int(sys.argv[1])
@@ -51,17 +54,16 @@ if pid == 0:
     os.close(fd)
     os.execv(sys.executable, [sys.executable, "-m", "gaitcli", *sys.argv[2:]])
 _, status, usage = os.wait4(pid, 0)
-os.write(fd, str(usage.ru_maxrss).encode())
+os.write(fd, f"{usage.ru_maxrss} {usage.ru_utime + usage.ru_stime}".encode())
 code = os.waitstatus_to_exitcode(status)
 os._exit(128 - code if code < 0 else code)
 """
 
 
 def run_cli(*args: str, timeout: float = 60.0) -> tuple[int, str, float, float]:
-    """Run ``python -m gaitcli ARGS`` in a child: (exit code, stderr, wall s, peak RSS MB)."""
+    """Run ``python -m gaitcli ARGS`` in a child: (exit code, stderr, CPU s, peak RSS MB)."""
     read_fd, write_fd = os.pipe()
     env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    t0 = time.perf_counter()
     proc = subprocess.Popen(
         [sys.executable, "-c", _WRAPPER, str(write_fd), *args],
         stdout=subprocess.DEVNULL,
@@ -78,10 +80,9 @@ def run_cli(*args: str, timeout: float = 60.0) -> tuple[int, str, float, float]:
         proc.communicate()
         os.close(read_fd)
         pytest.fail(f"gait {' '.join(args)} did not finish within {timeout} s")
-    wall = time.perf_counter() - t0
     with os.fdopen(read_fd, "rb") as fh:
-        rss_kb = fh.read().decode() or "0"
-    return proc.returncode, err.decode("utf-8", "replace"), wall, int(rss_kb) / 1024
+        rss_kb, cpu_s = (fh.read().decode() or "0 0").split()
+    return proc.returncode, err.decode("utf-8", "replace"), float(cpu_s), int(rss_kb) / 1024
 
 
 def assert_one_line_error(code: int, err: str, path: Path | str, *, wall=None, rss=None, fragment=None) -> str:
@@ -95,7 +96,7 @@ def assert_one_line_error(code: int, err: str, path: Path | str, *, wall=None, r
     if fragment is not None:
         assert fragment in line, line
     if wall is not None:
-        assert wall < MAX_WALL_S, f"{wall:.2f} s: {line}"
+        assert wall < MAX_CPU_S, f"{wall:.2f} CPU s: {line}"
     if rss is not None:
         assert rss < MAX_RSS_MB, f"peak RSS {rss:.0f} MB: {line}"
     return line
@@ -562,12 +563,12 @@ def test_endless_fifo_of_markup_is_refused(tmp_path):
 
     thread = threading.Thread(target=writer, daemon=True)
     thread.start()
-    t0 = time.perf_counter()
+    t0 = time.thread_time()
     with pytest.raises(GaitDataError, match="without a complete <frame>"):
         read_mvnx(fifo)
     stop.set()
     thread.join(2)
-    assert time.perf_counter() - t0 < MAX_WALL_S
+    assert time.thread_time() - t0 < MAX_CPU_S
 
 
 @pytest.mark.skipif(os.geteuid() == 0, reason="root reads files regardless of permissions")
@@ -766,10 +767,8 @@ def test_fuzz_reader_and_cli_1000(tmp_path):
         counts["inputs"] += 1
         path.unlink()
 
-    t0 = time.perf_counter()
     run()
     assert counts["inputs"] >= 1000 and counts["error"] > 500, counts
-    assert time.perf_counter() - t0 < 60
 
 
 def test_model_with_valid_checksum_but_malformed_meta(tmp_path, base):

@@ -59,7 +59,7 @@ _CHUNK_CHARS = 4 << 20
 #: Most bytes read between two frames (and before the first, after the last).
 MAX_GAP_BYTES = 16 << 20
 #: Most ``<`` (elements, comments, ...) read between two frames, counted past ``_COUNT_AFTER`` bytes.
-MAX_GAP_MARKUP = 100_000
+MAX_GAP_MARKUP = 50_000
 _COUNT_AFTER = 1 << 20
 #: Accepted ``frameRate`` range in Hz.
 FRAME_RATE_RANGE = (1.0, 10_000.0)
