@@ -2,7 +2,8 @@
 
 Prints the wall time of each stage of ``ReferenceModel.fit`` (Step 1 with the
 cross-validation over the number of RBFs, Step 2, baselines, leave-one-subject-out
-calibration) and how each grows when the number of cycles doubles.  Data come
+calibration), of scoring one subject's cycles (Algorithm 2), and how each grows
+when the number of cycles doubles.  Data come
 from the simulator in memory (reading files is benchmarked by ``ingest.py``).
 
 Run: ``python benchmarks/train.py [--cycles 100]``.  Target: under 30 s for 100 cycles.
@@ -22,7 +23,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from gaitcli.learning import Step1Options  # noqa: E402
 from gaitcli.model import ReferenceModel  # noqa: E402
 from gaitcli.samples import Samples  # noqa: E402
+from gaitcli.scoring import score_subject  # noqa: E402
 from gaitcli.simulate import simulate_trial  # noqa: E402
+from gaitcli.threads import single_threaded_blas  # noqa: E402
 
 SUBJECTS = ("S1", "S2", "S3", "S4", "S5")
 CADENCES = (93, 106, 119, 129, 140)
@@ -58,7 +61,12 @@ def run(n_cycles: int, jobs: int) -> dict[str, float]:
     t0 = time.perf_counter()
     model = ReferenceModel(step1=Step1Options(), side="left", n_jobs=jobs).fit(samples)
     total = time.perf_counter() - t0
-    return {**model.timings_, "total": total, "samples": samples.n}
+    new = samples.select(samples.subject == 0)  # one subject's n_cycles cycles, scored as a new subject
+    t0 = time.perf_counter()
+    with single_threaded_blas():
+        score_subject(model, new, subject="S1", side="left")
+    score = time.perf_counter() - t0
+    return {**model.timings_, "total": total, "score": score, "samples": samples.n}
 
 
 def main() -> None:
@@ -71,11 +79,13 @@ def main() -> None:
     print(f"5 subjects x 3 phases, left leg, 120 Hz; Step 1 CV over M in {Step1Options().n_rbf}, "
           f"{Step1Options().cv_folds} folds of whole cycles; {args.jobs} worker processes")
     print(f"{'stage':<12} {args.cycles:>6} cyc s {2 * args.cycles:>6} cyc s  growth x")
-    for stage in ("step1", "step2", "baselines", "calibration", "total"):
+    for stage in ("step1", "step2", "baselines", "calibration", "total", "score"):
         print(f"{stage:<12} {a[stage]:>12.2f} {b[stage]:>12.2f} {b[stage] / a[stage]:>9.2f}")
     print(f"samples      {a['samples']:>12d} {b['samples']:>12d} {b['samples'] / a['samples']:>9.2f}")
     verdict = "PASS" if a["total"] < 30 else "FAIL"
     print(f"{verdict}  {args.cycles} cycles per subject trained in {a['total']:.1f} s (target < 30 s)")
+    verdict = "PASS" if a["score"] < 2 else "FAIL"
+    print(f"{verdict}  one subject with {args.cycles} cycles scored in {a['score']:.2f} s (target < 2 s)")
 
 
 if __name__ == "__main__":

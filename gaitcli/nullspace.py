@@ -27,6 +27,7 @@ import scipy.linalg
 from scipy.optimize import least_squares
 
 from gaitcli.rbf import fit_basis
+from gaitcli.threads import single_threaded_blas
 
 __all__ = [
     "ConstraintEstimate",
@@ -357,10 +358,17 @@ def levenberg_marquardt(fun, jac, x0, *, args=(), kwargs=None, max_nfev=None,
     reductions), and Eq. (5) amplifies those bits, so the same data would not
     give a byte-identical model; its deterministic ``trf`` is 5-40x slower
     here.  Only BLAS matrix products and a Cholesky solve are used here, which
-    are bitwise reproducible.  ``tests/test_nullspace.py`` checks the optimum
+    are bitwise reproducible, with BLAS limited to one thread
+    (:func:`gaitcli.threads.single_threaded_blas`; multi-threaded reductions
+    would make the last bits depend on the core count, and on a busy machine
+    they are also much slower).  ``tests/test_nullspace.py`` checks the optimum
     against scipy's solvers.
     """
-    kwargs = kwargs or {}
+    with single_threaded_blas():
+        return _levenberg_marquardt(fun, jac, x0, args, kwargs or {}, max_nfev, ftol, xtol, gtol)
+
+
+def _levenberg_marquardt(fun, jac, x0, args, kwargs, max_nfev, ftol, xtol, gtol) -> LMResult:
     x = np.array(x0, dtype=float)
     if max_nfev is None:
         max_nfev = 100 * (x.size + 1)
