@@ -153,10 +153,8 @@ def ingest(
 
     Example: gait ingest sample_data/reference -o frames.csv
     """
-    import pandas as pd
-
     from gaitcli.dataset import resolve_inputs
-    from gaitcli.ingest import FRAME_COLUMNS, frames_table, load_legs
+    from gaitcli.ingest import FRAME_COLUMNS, concat_tables, frames_table, load_legs
     from gaitcli.io.tables import table_format, write_table
     from gaitcli.kinematics import DerivativeFilter
 
@@ -166,8 +164,7 @@ def ingest(
     tables, failures = each_with_progress(
         files, "ingest", lambda f: frames_table(f, load_legs(f, side.value, derivative=derivative))
     )
-    df = pd.concat(tables, ignore_index=True) if tables else pd.DataFrame(columns=list(FRAME_COLUMNS))
-    write_table(df, out)
+    write_table(concat_tables(tables, FRAME_COLUMNS), out)
     if failures:
         raise typer.Exit(1)
 

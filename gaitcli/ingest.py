@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-import pandas as pd
 
 from gaitcli.dataset import InputFile
 from gaitcli.io import read_recording
 from gaitcli.kinematics import DerivativeFilter, LegKinematics, leg_kinematics
+
+if TYPE_CHECKING:  # pandas is imported only once a table is built (keeps failing reads light)
+    import pandas as pd
 
 #: Columns of the ``gait ingest`` table, in order.
 FRAME_COLUMNS = (
@@ -29,18 +33,22 @@ def load_legs(
     return [leg_kinematics(rec, s, derivative=derivative) for s in sides_of(side)]
 
 
-def _contact_column(values: np.ndarray | None, n: int) -> pd.Series:
+def _contact_column(values: np.ndarray | None, n: int) -> "pd.Series":
+    import pandas as pd
+
     if values is None:
         return pd.Series(pd.array([pd.NA] * n, dtype="Int8"))
     return pd.Series(pd.array(values.astype(np.int8), dtype="Int8"))
 
 
-def frames_table(item: InputFile, legs: list[LegKinematics]) -> pd.DataFrame:
+def frames_table(item: InputFile, legs: list[LegKinematics]) -> "pd.DataFrame":
     """One row per frame and side (columns :data:`FRAME_COLUMNS`).
 
     ``q1, q2`` in radians and ``u1, u2`` in rad/s (see :mod:`gaitcli.kinematics`);
     contacts are 1/0, blank when the file has none.
     """
+    import pandas as pd
+
     parts = []
     for leg in legs:
         n = leg.n_frames
@@ -63,4 +71,11 @@ def frames_table(item: InputFile, legs: list[LegKinematics]) -> pd.DataFrame:
                 }
             )
         )
-    return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=FRAME_COLUMNS)
+    return concat_tables(parts, FRAME_COLUMNS)
+
+
+def concat_tables(tables: list, columns) -> "pd.DataFrame":
+    """Tables stacked in order, or an empty table with ``columns``."""
+    import pandas as pd
+
+    return pd.concat(tables, ignore_index=True) if tables else pd.DataFrame(columns=list(columns))

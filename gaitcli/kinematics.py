@@ -22,7 +22,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import savgol_filter
 
 from gaitcli.errors import GaitDataError
 from gaitcli.recording import CONTACT_LABELS, Recording
@@ -64,6 +63,8 @@ class DerivativeFilter:
 
     def derivative(self, q: np.ndarray, rate_hz: float) -> np.ndarray:
         """``dq/dt`` along axis 0 (per second), edges by polynomial fit."""
+        from scipy.signal import savgol_filter  # imported here: a failing read stays light
+
         n = self.window_frames(rate_hz)
         if q.shape[0] < n:
             return np.gradient(q, 1.0 / rate_hz, axis=0)

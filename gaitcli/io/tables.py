@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-
-import pandas as pd
+from typing import TYPE_CHECKING
 
 from gaitcli.errors import GaitUsageError
 from gaitcli.io.atomic import atomic_path
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 TABLE_FORMATS = {".csv": "csv", ".jsonl": "jsonl", ".ndjson": "jsonl", ".parquet": "parquet"}
 
@@ -42,7 +44,7 @@ def table_format(out: str | None) -> str:
     return fmt
 
 
-def write_table(df: pd.DataFrame, out: str | None) -> None:
+def write_table(df: "pd.DataFrame", out: str | None) -> None:
     """Write ``df`` to ``out`` (atomically) or as CSV to stdout when ``out`` is None or ``-``.
 
     Missing values are blank in CSV and ``null`` in JSON lines.
