@@ -844,12 +844,7 @@ def upe(pi_true: np.ndarray, pi_hat: np.ndarray) -> float:
     pi_true, pi_hat : array_like, shape (N, d)
         True and learnt policy at the same states.
     """
-    pi_true = _as_2d(pi_true, "pi_true")
-    pi_hat = _as_2d(pi_hat, "pi_hat")
-    if pi_true.shape != pi_hat.shape:
-        raise ValueError(f"shapes differ: {pi_true.shape} vs {pi_hat.shape}")
-    D = pi_true - pi_hat
-    return float(np.einsum("nd,nd->", D, D) / (pi_true.shape[0] * _nonzero_variance(pi_true, "pi_true")))
+    return nmse(pi_true, pi_hat)  # the same normalisation: by the variance of the first argument
 
 
 def cpe(u_ns: np.ndarray, N_stack: np.ndarray, pi_hat: np.ndarray, *, sigma2_pi: float) -> float:
