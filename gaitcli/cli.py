@@ -80,7 +80,7 @@ def command(fn: Callable) -> Callable:
     return wrapper
 
 
-def progress_bar(total: int, label: str) -> Progress:
+def progress_bar(total: int) -> Progress:
     """A rich progress bar on stderr, shown only when there is more than one item."""
     return Progress(
         TextColumn("[bold]{task.description}"),
@@ -99,7 +99,7 @@ def each_with_progress(items: list[T], label: str, fn: Callable[[T], object]) ->
     Returns the successful results and the number of failures.
     """
     results, failures = [], 0
-    with progress_bar(len(items), label) as bar:
+    with progress_bar(len(items)) as bar:
         task = bar.add_task(label, total=len(items))
         for item in items:
             try:
@@ -293,7 +293,7 @@ def simulate(
     cad = parse_list(cadences, float, "--cadences")
     if cycles < 1 or not cad:
         raise GaitUsageError("--cycles must be at least 1 and --cadences non-empty")
-    with progress_bar(2, "simulate") as bar:
+    with progress_bar(2) as bar:
         task = bar.add_task("simulate", total=None)
         paths = simulate_dataset(
             outdir, subjects=names, cadences=tuple(cad), n_cycles=cycles, policy=policy.value,
@@ -370,7 +370,7 @@ def train(
                            events=events, event_offset=event_offset, min_cycle_s=min_cycle_s, max_cycle_s=max_cycle_s,
                            n_jobs=resolve_jobs(jobs))
     provenance = [{"path": str(f.path), "subject": f.subject, "sha256": sha256_file(f.path)} for f in files]
-    with progress_bar(2, "train") as bar:
+    with progress_bar(2) as bar:
         task = bar.add_task("Step 1", total=None)
 
         def report(done, total, label):
