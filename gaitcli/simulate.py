@@ -19,13 +19,27 @@ phase  A_k               x*_k (deg)          ends at the first frame with
 =====  ================  ==================  ===========================
 1      [-0.6, 0.8]       (-130, -10)         r1 < -0.8 r1^0
 2      [-0.4, 0.9]       (-60, -120)         x2 < x2^min
-3      [0.1, 0.99]       (-40, 0)            r2 < r2^0 (next heel strike)
+3      [0.1, 0.99]       (-40, -5) [*]       r2 < r2^0 (next heel strike)
 =====  ================  ==================  ===========================
 
-where ``r^0`` is the foot position at the cycle's heel strike and ``x2^min`` a
-per-cycle maximum knee flexion.  Per-cycle variation (Sec. 4.5.1): the targets
-``x*_k``, ``omega`` and ``x2^min`` are redrawn at every heel strike, the trial's
-initial posture is drawn once; the trajectory is continuous across cycles.
+where ``r1^0`` is the foot's forward position at the cycle's heel strike (the
+step size), ``r2^0`` the foot's initial height (Sec. 3.3.3: the height at the
+start of the leg's walk, i.e. the ground; taking each cycle's own heel-strike
+height instead lowers the ground by up to one frame's descent per cycle, a
+ratchet), and ``x2^min`` a per-cycle maximum knee flexion.  [*] Table II has
+(-40, 0): the knee then hyperextends by 3-4 deg at every heel strike; with -5
+it is 0-3 deg flexed, as in normal gait.  Per-cycle variation (Sec. 4.5.1): the
+targets ``x*_k``, ``omega`` and ``x2^min`` are redrawn at every heel strike,
+the trial's initial posture is drawn once; the trajectory is continuous across
+cycles.  Every leg first walks ``WalkerDesign.warmup_cycles`` (3) cycles that
+are not recorded, so a recording starts in steady gait: over S1-S7, the five
+cadences, three policies and three seeds (20 cycles, both legs) every cycle lasts
+within 12 % of ``120 / cadence``, the stride-time CV is 2-4 % and successive
+cycles do not alternate long / short (lag-1 autocorrelation -0.35..0.26).  The
+initial posture (-75, -5) deg (hip 15 deg flexed) sets the ground: with a ground
+set by a posture with more hip flexion (-72 or higher) the swing foot passes below
+the ground while the knee extends in phase 3 in every other cycle (a trip: a
+short cycle with the knee 25-35 deg flexed at contact, then a long one).
 
 Integration: at every frame the phase is updated first (a phase switches at the
 first frame where its end condition holds), then ``u(x_t)`` and its exact
@@ -49,15 +63,13 @@ policy and is written to the ground truth):
   runs counter-clockwise in the ``(q1, q2)`` plane; the paper's ``-2`` opposes
   the gait and no stance phase ends.
 * Sinusoid (Sec. 5.2.1): ``pi = a sin(x* - x)`` elementwise with
-  ``a = diag(2, 7)`` rad/s.  The paper prints ``-sin(x* - x)``, which makes the
+  ``a = diag(3, 7)`` rad/s.  The paper prints ``-sin(x* - x)``, which makes the
   "nullspace target" ``x*`` a repeller and stalls every stance phase; with unit
-  amplitude the stance phase is too slow for the cadences of Sec. 6.1.1.  The
+  amplitude the stance phase is too slow for the cadences of Sec. 6.1.1 (with
+  ``diag(2, 7)`` the walker cannot go faster than about 93 spm).  The
   amplitudes differ from the linear policy's ``beta = diag(2.5, 4.0)`` on
-  purpose (weaker hip, much stronger knee), so the abnormal walker differs from
-  the healthy one in its policy and not only in the nonlinearity of ``sin``
-  (with ``diag(3, 5)`` the true constrained difference was under 0.01 of the
-  reference variance; with ``diag(2, 7)`` it is about 0.12).  It walks at all
-  five cadences for S1-S7 and 10 seeds (350 trials, 0 failures).
+  purpose (much stronger knee), so the abnormal walker differs from the healthy
+  one in its policy and not only in the nonlinearity of ``sin``.
 * End-effector constraints: in stance (phase 1) ``A_1 = n J(x)`` with
   ``n = [cos s, sin s]`` for the slope ``s`` -- the horizontal foot task of Sec. 3.2.2
   tilted by the slope -- and ``b_1 = omega_1 (n . r(x*_1) - n . r(x))``; phases 2
@@ -71,8 +83,7 @@ policy and is written to the ground truth):
   They are recorded in the ground truth (``design``).  Known open problems of the
   default design: phases 2-3 carry almost no nullspace motion
   (``|u_ns|^2/|u|^2`` ~0.001-0.01; note ``u_ns = N_k u`` is the observed velocity's
-  part orthogonal to ``A_k``, so this is a property of the gait's shape), cycles
-  alternate long/short (the heel-strike return map has slope below -1), and the
+  part orthogonal to ``A_k``, so this is a property of the gait's shape), and the
   sinusoid is close to the linear policy near ``x*``.
 
 Both legs: the right leg is an independent simulation of the same subject and
@@ -285,7 +296,7 @@ class SinusoidPolicy:
         Nullspace target ``x*`` in degrees.
     """
 
-    amplitude: tuple[float, float] = (2.0, 7.0)
+    amplitude: tuple[float, float] = (3.0, 7.0)
     target_deg: tuple[float, float] = COMFORT_DEG
     name: str = field(default="sinusoid", init=False)
 
@@ -349,15 +360,18 @@ class WalkerDesign:
     end_effector_phases : tuple of int
         Phases whose constraint is ``n_k J(x)`` under ``constraints="end-effector"``;
         the others keep their Table II joint row.
+    warmup_cycles : int
+        Cycles walked before the recording starts, so that it begins in the
+        walker's steady gait rather than in the transient from ``initial_deg``.
     max_phase_s : float
         A phase lasting longer raises :class:`SimulationError`.
     """
 
     phase_gain: tuple[float, float, float] = (0.10336, 0.59410, 5.69230)
-    target_deg: tuple[tuple[float, float], ...] = tuple(map(tuple, TABLE_II_TARGET_DEG.tolist()))
+    target_deg: tuple[tuple[float, float], ...] = ((-130.0, -10.0), (-60.0, -120.0), (-40.0, -5.0))
     relative_target_gain: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    target_ref_deg: tuple[float, float] = (-70.0, -5.0)
-    initial_deg: tuple[float, float] = (-70.0, -5.0)
+    target_ref_deg: tuple[float, float] = (-75.0, -5.0)
+    initial_deg: tuple[float, float] = (-75.0, -5.0)
     initial_sd_deg: float = 0.5
     knee_max_flexion_deg: float = 65.0
     knee_max_sd_deg: float = 1.0
@@ -365,6 +379,7 @@ class WalkerDesign:
     omega_cv: float = 0.01
     end_effector_base_deg: tuple[float, float, float] = (0.0, 90.0, 0.0)
     end_effector_phases: tuple[int, ...] = (1,)
+    warmup_cycles: int = 3
     max_phase_s: float = 3.0
 
 
@@ -384,6 +399,7 @@ def design_params(design: WalkerDesign) -> dict:
         "target_sd_deg": design.target_sd_deg,
         "omega_cv": design.omega_cv,
         "initial_deg": list(design.initial_deg),
+        "warmup_cycles": design.warmup_cycles,
         "note": "per cycle x*_k = task_target_x + kappa_k (x^0 - target_ref) + noise; "
                 "the default task_target_x is Table II's",
     }
@@ -551,7 +567,7 @@ def _integrate(legs: _Legs, policy, constraints: Constraints, design: WalkerDesi
             legs.phase_start[i] = t
             if legs.phase[i] == 4:  # heel strike: a new cycle starts where the last ended
                 legs.phase[i], legs.cycle[i] = 1, legs.cycle[i] + 1
-                legs.r0[i] = R[j]
+                legs.r0[i, 0] = R[j, 0]  # step size; r2^0 stays the initial (ground) height
                 _draw_cycle(legs, i, design, nk)
                 finished[j] = legs.cycle[i] == legs.n_cycles[i]
         failed = np.zeros(idx.size, dtype=bool)
@@ -591,6 +607,8 @@ def _integrate(legs: _Legs, policy, constraints: Constraints, design: WalkerDesi
         done = finished | (t >= legs.max_frames[idx])
         active = idx[~done]
     runs = [{key: v[i, : n_frames[i]].copy() for key, v in buf.items()} for i in range(m)]
+    for i in range(m):
+        runs[i]["ground"] = float(legs.r0[i, 1])
     for i, msg in errors.items():
         runs[i]["error"] = msg
     return runs
@@ -608,7 +626,7 @@ def _new_legs(L, omega, x0, rngs, n_cycles, max_frames) -> _Legs:
 
 # --------------------------------------------------------------------------- calibration
 
-_CAL_CYCLES = 8
+_CAL_CYCLES = 6
 _CAL_SEED = 20140
 
 
@@ -625,8 +643,8 @@ def calibrate_omega(
     """Speed gains ``omega`` (len(subjects), len(cadences)) giving cycles of ``120 / cadence`` s.
 
     A calibration walker (nominal initial posture, per-cycle variation from the
-    fixed seed ``_CAL_SEED``) is run for eight cycles; the median duration of
-    cycles 2-8 is matched to ``120 / cadence`` by bisection on ``log omega`` (all
+    fixed seed ``_CAL_SEED``) walks ``design.warmup_cycles`` cycles and then six more;
+    the median duration of those six is matched to ``120 / cadence`` by bisection on ``log omega`` (all
     subject-cadence pairs at once, 12 halvings of ``[1, 30]``/s; a walker that
     cannot finish its cycles counts as too slow).
     Results are cached per process and per subject-cadence pair.
@@ -656,14 +674,15 @@ def _calibrate(pairs: list[tuple[tuple[float, float], float]], policy, cons, rat
         # the calibration walker's variation depends on its pair only, not on the batch
         rngs = [np.random.default_rng([_CAL_SEED, round(L[0] * 1e4), round(L[1] * 1e4), round(c * 100)]) for L, c in pairs]
         legs = _new_legs([L for L, _ in pairs], np.exp(log_omega), [np.deg2rad(design.initial_deg)] * len(pairs),
-                         rngs, [_CAL_CYCLES] * len(pairs), [np.inf] * len(pairs))  # fmt: skip
+                         rngs, [design.warmup_cycles + _CAL_CYCLES] * len(pairs), [np.inf] * len(pairs))  # fmt: skip
         return _integrate(legs, policy, cons, design, rate_hz, labels, strict=strict)
 
     for _ in range(12):
         mid = 0.5 * (lo + hi)
         runs = run(mid, strict=False)
         # a walker that cannot finish its cycles (the swing foot drops early) counts as too slow
-        dur = np.array([np.inf if "error" in r else np.median(_cycle_durations(r["cycle"], rate_hz)[1:]) for r in runs])
+        dur = np.array([np.inf if "error" in r else np.median(_cycle_durations(r["cycle"], rate_hz)[design.warmup_cycles:])
+                        for r in runs])  # fmt: skip
         slow = dur > target
         lo, hi = np.where(slow, mid, lo), np.where(slow, hi, mid)
     omega = 0.5 * (lo + hi)
@@ -710,6 +729,9 @@ class SideTrajectory:
     heel_contact, toe_contact : ndarray of bool (n,)
         Foot contacts (module notes): heel in phase 1, toe from ``FOOT_FLAT_S``
         after heel strike to the frame before toe-off.
+    ground_height_m : float
+        ``r2^0`` of Table II's phase-3 end: the foot height (relative to the hip)
+        at the start of the leg's simulation, i.e. the ground.
     """
 
     side: str
@@ -729,6 +751,7 @@ class SideTrajectory:
     phase3_frames: np.ndarray
     heel_contact: np.ndarray
     toe_contact: np.ndarray
+    ground_height_m: float
 
     @property
     def hip_flexion_deg(self) -> np.ndarray:
@@ -832,7 +855,7 @@ def _side(side: str, run: dict, start: int, n: int, L: np.ndarray, rate_hz: floa
         u_ns=run["u_ns"][sl], pi=run["pi"][sl], A=run["A"][sl][:, None, :], b=run["b"][sl][:, None],
         phase=phase[sl], cycle=np.searchsorted(hs_w, np.arange(n), side="right") - 1,
         heel_strike_frames=hs_w, toe_off_frames=window(toe_off), phase2_frames=window(p2), phase3_frames=window(p3),
-        heel_contact=phase[sl] == 1, toe_contact=toe[sl],
+        heel_contact=phase[sl] == 1, toe_contact=toe[sl], ground_height_m=run["ground"],
     )  # fmt: skip
 
 
@@ -856,20 +879,22 @@ def _simulate_batch(specs: list[tuple[Subject, float, int]], *, n_cycles: int, p
             x0.append(np.deg2rad(np.asarray(design.initial_deg) + rng.normal(0.0, design.initial_sd_deg, 2)))
     labels = [f"{s.label} {c:g} spm {side}" for s, c, _ in specs for side in ("left", "right")]
     # Left legs stop after n_cycles; right legs run long enough, then are cut to the left's frames.
+    warm = design.warmup_cycles
     legs = _new_legs([l for l in L for _ in (0, 1)], [w for w in omegas for _ in (0, 1)], x0, rngs,
-                     [n_cycles, -1] * len(specs), [np.inf, 0.0] * len(specs))  # fmt: skip
-    est = [int((n_cycles + 2) * 120.0 / c * rate_hz * 1.5) + sh for (_, c, _), sh in zip(specs, shifts)]
+                     [warm + n_cycles, -1] * len(specs), [np.inf, 0.0] * len(specs))  # fmt: skip
+    est = [int((warm + n_cycles + 2) * 120.0 / c * rate_hz * 1.5) + sh for (_, c, _), sh in zip(specs, shifts)]
     legs.max_frames[1::2] = est
     runs = _integrate(legs, policy, constraints, design, rate_hz, labels)
     out = []
     for j, ((subject, cadence, seed), omega, shift) in enumerate(zip(specs, omegas, shifts)):
         left_run, right_run = runs[2 * j], runs[2 * j + 1]
-        n = left_run["phase"].shape[0]  # the last frame is the final heel strike
-        if right_run["phase"].shape[0] < shift + n:
+        start = int(np.searchsorted(left_run["cycle"], warm))  # the first recorded heel strike
+        n = left_run["phase"].shape[0] - start  # the last frame is the final heel strike
+        if right_run["phase"].shape[0] < start + shift + n:
             raise SimulationError(f"{labels[2 * j + 1]}: right leg too short; raise max_phase_s")
         Lj = np.asarray(L[j])
-        left = _side("left", left_run, 0, n, Lj, rate_hz)
-        right = _side("right", right_run, shift, n, Lj, rate_hz)
+        left = _side("left", left_run, start, n, Lj, rate_hz)
+        right = _side("right", right_run, start + shift, n, Lj, rate_hz)
         trial = SimulatedTrial(
             name=f"{subject.label}_c{cadence:g}", subject=subject, cadence_spm=float(cadence), rate_hz=rate_hz,
             n_cycles=n_cycles, policy=policy.params(), constraints=constraints.params(design), omega=float(omega),
@@ -1108,6 +1133,7 @@ def truth_dict(trial: SimulatedTrial) -> dict:
             "toe_off_frames": s.toe_off_frames.tolist(),
             "phase2_frames": s.phase2_frames.tolist(),
             "phase3_frames": s.phase3_frames.tolist(),
+            "ground_height_m": s.ground_height_m,
             "phase": s.phase.astype(int).tolist(),
             "u_ns": np.round(s.u_ns, 9).tolist(),
         }
@@ -1174,7 +1200,7 @@ def write_trial(
 def simulate_dataset(
     outdir: str | Path,
     *,
-    subjects: Sequence[str] | None = None,
+    subjects: Sequence[str | Subject] | None = None,
     cadences: Sequence[float] = CADENCES_SPM,
     n_cycles: int = 20,
     policy: str = "linear",
@@ -1192,8 +1218,8 @@ def simulate_dataset(
     ----------
     outdir : str or Path
         Created if missing; the subject of a trial is its parent directory name.
-    subjects : sequence of str, optional
-        Table VI labels (default all seven).
+    subjects : sequence of str or Subject, optional
+        Table VI labels or :class:`Subject` objects (default all seven of Table VI).
     cadences : sequence of float
         Steps per minute.
     n_cycles : int
@@ -1218,7 +1244,10 @@ def simulate_dataset(
     list of Path
         The MVNX files written, in subject-major order.
     """
-    cohort = subject_cohort(subjects)
+    if subjects is None:
+        cohort = subject_cohort()
+    else:
+        cohort = tuple(s if isinstance(s, Subject) else subject_cohort([s])[0] for s in subjects)
     if noise_sd < 0:
         raise GaitUsageError(f"--noise must be >= 0, got {noise_sd}")
     specs = [(s, float(c), seed * 1000 + j) for j, (s, c) in enumerate((s, c) for s in cohort for c in cadences)]

@@ -92,7 +92,7 @@ def test_every_phase_ends_by_its_condition(trials):
                 x2min = s.x[p3[0] - 1 : p3[0] + 1, 1]
                 # x2 < x2^min first holds at p3: x2 is decreasing through the (per-cycle) threshold
                 assert x2min[1] < x2min[0]
-                swing_end = lambda f: r[f, 1] < r0[1]  # noqa: E731
+                swing_end = lambda f: r[f, 1] < s.ground_height_m  # noqa: E731
                 assert swing_end(h1) and not swing_end(h1 - 1)
                 assert np.all(s.phase[h0 : p2[0]] == 1) and np.all(s.phase[p2[0] : p3[0]] == 2)
                 assert np.all(s.phase[p3[0] : h1] == 3)
@@ -106,20 +106,26 @@ def test_knee_threshold_is_the_maximum_flexion(trials):
         assert np.argmin(window) in (2, 3, 4)
 
 
-@pytest.mark.parametrize("policy", ["linear", "sinusoid"])
+@pytest.mark.parametrize("policy", ["linear", "sinusoid", "limit-cycle"])
 def test_cycle_durations_track_cadence(policy):
-    """Median cycle duration tracks 120/cadence within 0.1 s; single cycles alternate long and short."""
-    (subject,) = sm.subject_cohort(["S5"])
-    omega = sm.calibrate_omega([subject], sm.CADENCES_SPM, policy=policy)[0]
-    assert np.all(np.diff(omega) > 0)
-    medians = []
-    for cadence in sm.CADENCES_SPM:
-        trial = sm.simulate_trial(subject, cadence, n_cycles=10, policy=policy, seed=1)
-        d = np.concatenate([trial.left.cycle_durations_s, trial.right.cycle_durations_s])
-        medians.append(np.median(d))
-        assert abs(np.median(d) - 120 / cadence) < 0.1
-    assert 0.80 < min(medians) and max(medians) < 1.4
-    assert np.all(np.diff(medians) < 0)
+    """Every recorded cycle lasts within 15 % of 120/cadence, without long/short alternation."""
+    subjects = sm.subject_cohort(["S1", "S7"])
+    omega = sm.calibrate_omega(subjects, sm.CADENCES_SPM, policy=policy)
+    assert np.all(np.diff(omega, axis=1) > 0)  # faster cadence, larger speed gain
+    for subject in subjects:
+        medians = []
+        for cadence in sm.CADENCES_SPM:
+            trial = sm.simulate_trial(subject, cadence, n_cycles=20, policy=policy, seed=3)
+            for d in (trial.left.cycle_durations_s, trial.right.cycle_durations_s):
+                nominal = 120 / cadence
+                assert np.all(np.abs(d / nominal - 1) < 0.15), (subject.label, cadence, d)
+                assert abs(np.median(d) / nominal - 1) < 0.05
+                assert 0.005 < np.std(d) / np.mean(d) < 0.05  # human stride-time CV is 2-3 %
+                z = d - d.mean()
+                assert np.sum(z[1:] * z[:-1]) / np.sum(z * z) > -0.6  # a period-2 orbit gives about -1
+            medians.append(np.median(trial.left.cycle_durations_s))
+        assert 0.82 < min(medians) and max(medians) < 1.35
+        assert np.all(np.diff(medians) < 0)
 
 
 def test_right_leg_is_half_a_cycle_later():
