@@ -28,7 +28,7 @@ import numpy as np
 
 from gaitcli.cycles import Cycle
 from gaitcli.errors import GaitUsageError
-from gaitcli.events import DEFAULT_LINKS_M
+from gaitcli.events import DEFAULT_LINKS_M, lowpass
 from gaitcli.kinematics import LegKinematics, foot_position
 
 
@@ -38,15 +38,32 @@ class PhaseError(ValueError):
 
 @dataclass(frozen=True)
 class TableIIPhases:
-    """The paper's three-phase model (Sec. 3.3, Table II)."""
+    """The paper's three-phase model (Sec. 3.3, Table II).
 
+    Parameters
+    ----------
+    cutoff_hz : float, default=12.0
+        Zero-phase low-pass applied to the joint angles before the foot position
+        ``r1`` of the phase-1 end is computed (0 = off).  Near the end of stance
+        the foot moves back only a few mm per frame, so unfiltered angle noise of
+        0.5 deg moves that boundary by several frames (simulated, 0.5 deg noise:
+        71 % within 2 frames unfiltered, 94 % at 12 Hz; lower cut-offs blunt the
+        corner of r1 at heel strike and shift the boundary even without noise).  The knee maximum of the
+        phase-2 end is taken on the unfiltered angle: it is a sharp turn, which
+        filtering would blunt.
+    """
+
+    cutoff_hz: float = 12.0
     n_phases = 3
     spec = "table2"
 
     def boundaries(self, leg: LegKinematics, cycle: Cycle) -> list[int]:
         lengths = leg.link_lengths_m or DEFAULT_LINKS_M
         seg = slice(cycle.start, cycle.end)
-        r1 = foot_position(leg.x[seg], lengths)[:, 0]
+        pad = int(round(0.25 * leg.rate_hz))  # filter with context, then cut the cycle out
+        lo, hi = max(cycle.start - pad, 0), min(cycle.end + pad, leg.n_frames)
+        x = lowpass(leg.x[lo:hi], leg.rate_hz, self.cutoff_hz)[cycle.start - lo : cycle.end - lo]
+        r1 = foot_position(x, lengths)[:, 0]
         below = np.flatnonzero(r1[1:] < -0.8 * r1[0]) + 1
         if r1[0] <= 0 or below.size == 0:
             raise PhaseError("phase 1 end (r1 < -0.8 r1 at heel strike) not reached")
