@@ -1,8 +1,8 @@
 """Training benchmark: 5 subjects x 3 phases x 100 cycles at 120 Hz, then twice the cycles.
 
 Prints the wall time of each stage of ``ReferenceModel.fit`` (Step 1 with the
-cross-validation over the number of RBFs, Step 2, baselines, leave-one-subject-out
-calibration), of scoring one subject's cycles (Algorithm 2), and how each grows
+cross-validation over the number of RBFs, Step 2 with the baselines,
+leave-one-subject-out calibration), of scoring one subject's cycles (Algorithm 2), and how each grows
 when the number of cycles doubles.  Data come
 from the simulator in memory (reading files is benchmarked by ``ingest.py``).
 
@@ -72,14 +72,14 @@ def run(n_cycles: int, jobs: int) -> dict[str, float]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cycles", type=int, default=100, help="cycles per subject (doubled for the growth row)")
-    ap.add_argument("--jobs", type=int, default=2, help="worker processes for Step 1 and calibration")
+    ap.add_argument("--jobs", type=int, default=2, help="worker processes for the per-subject tasks")
     args = ap.parse_args()
     rows = {n: run(n, args.jobs) for n in (args.cycles, 2 * args.cycles)}
     a, b = rows[args.cycles], rows[2 * args.cycles]
     print(f"5 subjects x 3 phases, left leg, 120 Hz; Step 1 CV over M in {Step1Options().n_rbf}, "
           f"{Step1Options().cv_folds} folds of whole cycles; {args.jobs} worker processes")
     print(f"{'stage':<12} {args.cycles:>6} cyc s {2 * args.cycles:>6} cyc s  growth x")
-    for stage in ("step1", "step2", "baselines", "calibration", "total", "score"):
+    for stage in ("step1", "step2", "calibration", "total", "score"):
         print(f"{stage:<12} {a[stage]:>12.2f} {b[stage]:>12.2f} {b[stage] / a[stage]:>9.2f}")
     print(f"samples      {a['samples']:>12d} {b['samples']:>12d} {b['samples'] / a['samples']:>9.2f}")
     verdict = "PASS" if a["total"] < 30 else "FAIL"

@@ -697,7 +697,7 @@ def render(args, cfg, f10, apds, rob, kin, fig11, files, outp, s, wall) -> str:
       "TRUE reference policy over the reference training states.")
     w("* Test subjects (Tables IV/V): S6 has the link lengths of the reference cohort's range and the "
       "reference's (Table II) constraints; S7 has other leg lengths; normal = the reference's policy "
-      "(linear or limit-cycle), abnormal = `SinusoidPolicy()` (pi = a sin(x* - x), a = diag(2, 7) rad/s).  "
+      "(linear or limit-cycle), abnormal = `SinusoidPolicy()` (pi = a sin(x* - x), a = diag(3, 7) rad/s).  "
       "Both groups walk at the five cadences 93/106/119/129/140 spm.  Reference: S1-S5 x 5 cadences x "
       f"{cfg['fig13_cycles']} cycles.\n")
 

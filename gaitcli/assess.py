@@ -9,10 +9,10 @@ from gaitcli.cycles import CycleBounds
 from gaitcli.errors import GaitDataError
 from gaitcli.gaitcycle import CycleOptions, LegCycles
 from gaitcli.model import ReferenceModel
+from gaitcli.parallel import Backend, parallel_map
 from gaitcli.phases import phase_model
 from gaitcli.samples import collect_samples
 from gaitcli.scoring import SubjectScore, score_subject
-from gaitcli.threads import single_threaded_blas
 
 #: Minimum accepted cycles per phase for a subject to be scored.
 MIN_CYCLES = 3
@@ -61,8 +61,11 @@ def _group_key(lc: LegCycles, by: str) -> str:
 
 
 def score_legs(model: ReferenceModel, legs: list[LegCycles], *, by: str = "subject", seed: int = 0,
-               min_cycles: int = MIN_CYCLES) -> list[SubjectScore]:
+               min_cycles: int = MIN_CYCLES, backend: Backend | None = None) -> list[SubjectScore]:
     """One score per subject, side (and ``by`` group), in sorted order.
+
+    The groups are scored as independent tasks on ``backend`` (default: in
+    this process); the results do not depend on where they ran.
 
     Raises
     ------
@@ -72,7 +75,7 @@ def score_legs(model: ReferenceModel, legs: list[LegCycles], *, by: str = "subje
     groups: dict[tuple[str, str, str], list[LegCycles]] = {}
     for lc in legs:
         groups.setdefault((lc.item.subject, lc.leg.side, _group_key(lc, by)), []).append(lc)
-    results = []
+    tasks = []
     for (subject, side, group), members in sorted(groups.items()):
         samples = collect_samples(members)
         files = tuple(sorted({str(lc.item.path.resolve()) for lc in members}))
@@ -86,9 +89,14 @@ def score_legs(model: ReferenceModel, legs: list[LegCycles], *, by: str = "subje
                     f"{label}: phase {k} has {n} accepted cycles; scoring needs at least {min_cycles}",
                     file=files[0] if files else None,
                 )
-        with single_threaded_blas():
-            results.append(score_subject(model, samples, subject=subject, side=side, group=group, files=files, seed=seed))
-    return results
+        tasks.append((model, samples, {"subject": subject, "side": side, "group": group, "files": files, "seed": seed}))
+    return parallel_map(_score_task, tasks, backend)
+
+
+def _score_task(args) -> SubjectScore:
+    """Worker: Algorithm 2 for one subject, side and group."""
+    model, samples, kwargs = args
+    return score_subject(model, samples, **kwargs)
 
 
 def scores_to_rows(results: list[SubjectScore], *, model_sha256: str) -> list[dict]:

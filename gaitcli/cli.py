@@ -13,7 +13,7 @@ import functools
 import sys
 from enum import Enum
 from pathlib import Path
-from typing import Annotated, Callable, Iterable, Optional, TypeVar
+from typing import Annotated, Callable, Optional
 
 import typer
 from rich.console import Console
@@ -32,9 +32,6 @@ app = typer.Typer(
 )
 err = Console(stderr=True, highlight=False, soft_wrap=True)
 _state = {"debug": False}
-
-T = TypeVar("T")
-
 
 class Side(str, Enum):
     left = "left"
@@ -93,26 +90,35 @@ def progress_bar(total: int) -> Progress:
     )
 
 
-def each_with_progress(items: list[T], label: str, fn: Callable[[T], object]) -> tuple[list, int]:
-    """Apply ``fn`` to each item; report failures on one line each and go on.
+def each_with_progress(task: Callable, args: list, label: str, backend) -> tuple[list, int]:
+    """Run ``task`` on each of ``args`` (:func:`gaitcli.parallel.parallel_map`) under a progress bar.
 
-    Returns the successful results and the number of failures.
+    A task returns its result or the :class:`GaitDataError` that made its file
+    unusable; each error is reported on one line, in input order, and the rest
+    go on.  Returns the successful results and the number of failures.
     """
+    from gaitcli.parallel import parallel_map
+
+    with progress_bar(len(args)) as bar:
+        bar_task = bar.add_task(label, total=len(args))
+        outcomes = parallel_map(task, args, backend, lambda done, total, _: bar.update(bar_task, completed=done))
     results, failures = [], 0
-    with progress_bar(len(items)) as bar:
-        task = bar.add_task(label, total=len(items))
-        for item in items:
-            try:
-                results.append(fn(item))
-            except GaitUsageError:
-                raise
-            except GaitError as exc:
-                if _state["debug"]:
-                    raise
-                err.print(f"gait: error: {exc.one_line()}", markup=False)
-                failures += 1
-            bar.advance(task)
+    for outcome in outcomes:
+        if isinstance(outcome, GaitDataError):
+            if _state["debug"]:
+                raise outcome
+            err.print(f"gait: error: {outcome.one_line()}", markup=False)
+            failures += 1
+        else:
+            results.append(outcome)
     return results, failures
+
+
+def open_backend(jobs: int, scheduler: str | None):
+    """The execution backend of ``--jobs`` / ``--scheduler`` (a context manager)."""
+    from gaitcli.parallel import Backend
+
+    return Backend(resolve_jobs(jobs), scheduler)
 
 
 @app.callback()
@@ -134,6 +140,8 @@ Inputs = Annotated[Optional[list[Path]], typer.Argument(help="Recordings (.mvnx,
 Out = Annotated[Optional[str], typer.Option("-o", "--out", help="Output file; format from the extension (.csv, .jsonl, .parquet). Default: CSV on stdout.")]
 ManifestOpt = Annotated[Optional[Path], typer.Option("--manifest", help="CSV with columns path,subject[,group,session,condition]; its subject wins over the folder name.")]
 SideOpt = Annotated[Side, typer.Option("--side", help="Which leg(s).")]
+JobsOpt = Annotated[int, typer.Option("--jobs", help="Worker processes (0 = all cores); same output whatever the number.")]
+SchedulerOpt = Annotated[Optional[str], typer.Option("--scheduler", envvar="GAIT_SCHEDULER", help="Run the work on this dask.distributed scheduler (e.g. tcp://10.0.0.5:8786) instead; needs gaitcli[dask] and the input files at the same paths on the workers.")]
 
 
 @app.command()
@@ -145,6 +153,8 @@ def ingest(
     manifest: ManifestOpt = None,
     sg_window_s: Annotated[float, typer.Option(help="Savitzky-Golay window for u = dq/dt, seconds.")] = 0.075,
     sg_order: Annotated[int, typer.Option(help="Savitzky-Golay polynomial order.")] = 3,
+    jobs: JobsOpt = 0,
+    scheduler: SchedulerOpt = None,
 ) -> None:
     """Turn MVNX exports into a tidy table of hip and knee angles, one row per frame and side.
 
@@ -154,17 +164,20 @@ def ingest(
     Example: gait ingest sample_data/reference -o frames.csv
     """
     from gaitcli.dataset import resolve_inputs
-    from gaitcli.ingest import FRAME_COLUMNS, concat_tables, frames_table, load_legs
+    from gaitcli.ingest import FRAME_COLUMNS, concat_tables, ingest_file, write_csv_rows
     from gaitcli.io.tables import table_format, write_table
     from gaitcli.kinematics import DerivativeFilter
 
-    table_format(out)
+    as_csv = table_format(out) == "csv"
     derivative = DerivativeFilter(window_s=sg_window_s, order=sg_order)
     files = resolve_inputs(inputs, manifest)
-    tables, failures = each_with_progress(
-        files, "ingest", lambda f: frames_table(f, load_legs(f, side.value, derivative=derivative))
-    )
-    write_table(concat_tables(tables, FRAME_COLUMNS), out)
+    with open_backend(jobs, scheduler) as backend:
+        tables, failures = each_with_progress(ingest_file, [(f, side.value, derivative, as_csv) for f in files],
+                                              "ingest", backend)
+    if as_csv:
+        write_csv_rows(tables, FRAME_COLUMNS, out)
+    else:
+        write_table(concat_tables(tables, FRAME_COLUMNS), out)
     if failures:
         raise typer.Exit(1)
 
@@ -190,25 +203,16 @@ def cycle_options(events: str, offset: int, phases: str, min_s: float, max_s: fl
     return CycleOptions(events, offset, CycleBounds(min_s, max_s), phase_model(phases))
 
 
-def analyse_files(files, side: str, options, label: str):
+def analyse_files(files, side: str, options, label: str, backend):
     """Read files and analyse each leg, reporting per-file errors and cycle-less legs."""
-    from gaitcli.gaitcycle import analyse_leg
-    from gaitcli.ingest import load_legs
+    from gaitcli.ingest import analyse_file_task, no_cycles_note
 
-    def one(item):
-        analysed = [analyse_leg(item, leg, options) for leg in load_legs(item, side)]
-        for lc in analysed:
-            if not lc.accepted:
-                err.print(
-                    f"gait: {item.path}: {lc.leg.side}: no accepted gait cycles "
-                    f"(heel strikes found by {lc.events.method}: {lc.events.heel_strikes.size}; "
-                    f"candidate cycles: {len(lc.cycles)})",
-                    markup=False,
-                )
-        return analysed
-
-    results, failures = each_with_progress(files, label, one)
-    return [lc for per_file in results for lc in per_file], failures
+    results, failures = each_with_progress(analyse_file_task, [(f, side, options) for f in files], label, backend)
+    legs = [lc for per_file in results for lc in per_file]
+    for lc in legs:
+        if (note := no_cycles_note(lc)) is not None:
+            err.print(f"gait: {note}", markup=False)
+    return legs, failures
 
 
 @app.command()
@@ -223,6 +227,8 @@ def cycles(
     phases: PhasesOpt = "table2",
     min_cycle_s: MinCycleOpt = 0.6,
     max_cycle_s: MaxCycleOpt = 2.5,
+    jobs: JobsOpt = 0,
+    scheduler: SchedulerOpt = None,
 ) -> None:
     """Find gait cycles and phases; one row per cycle with spatiotemporal parameters.
 
@@ -238,7 +244,8 @@ def cycles(
 
     table_format(out)
     options = cycle_options(events, event_offset, phases, min_cycle_s, max_cycle_s)
-    legs, failures = analyse_files(resolve_inputs(inputs, manifest), side.value, options, "cycles")
+    with open_backend(jobs, scheduler) as backend:
+        legs, failures = analyse_files(resolve_inputs(inputs, manifest), side.value, options, "cycles", backend)
     write_table(cycles_table(legs), out)
     if failures:
         raise typer.Exit(1)
@@ -342,33 +349,32 @@ def train(
     seed: Annotated[int, typer.Option("--seed", help="Seed of k-means and cross-validation (same seed, same model file).")] = 0,
     min_cycle_s: MinCycleOpt = 0.6,
     max_cycle_s: MaxCycleOpt = 2.5,
-    jobs: Annotated[int, typer.Option("--jobs", help="Worker processes for the Step-1 fits (0 = all cores); same model whatever the number.")] = 1,
+    jobs: JobsOpt = 0,
+    scheduler: SchedulerOpt = None,
 ) -> None:
     """Learn the reference nullspace policy from healthy subjects (paper Algorithm 1).
 
     Step 1 learns each subject's nullspace component per side and phase (Eq. 5),
     Step 2 the shared policy (Eq. 7); the APD is calibrated by
-    leave-one-subject-out.  The model file is written atomically.
+    leave-one-subject-out.  Subjects are read and fitted in parallel
+    (--jobs, --scheduler); the model file is the same byte for byte and is
+    written atomically.
 
     Example: gait train sample_data/reference -o model.gaitref
     """
     from gaitcli.dataset import resolve_inputs, sha256_file
+    from gaitcli.ingest import subject_partitions
     from gaitcli.learning import Step1Options
     from gaitcli.model import ReferenceModel
-    from gaitcli.samples import collect_samples
 
     if rbf_step2 < 2 or cv_folds < 2:
         raise GaitUsageError("--rbf-step2 and --cv-folds must be at least 2")
     options = cycle_options(events, event_offset, phases, min_cycle_s, max_cycle_s)
     step1 = Step1Options(n_rbf=parse_rbf_range(rbf_step1), cv_folds=cv_folds, seed=seed)
     files = resolve_inputs(inputs, manifest)
-    legs, failures = analyse_files(files, side.value, options, "read")
-    if failures:
-        raise GaitDataError(f"{failures} training file(s) could not be read; fix or remove them")
-    samples = collect_samples(legs)
     model = ReferenceModel(step1=step1, n_rbf_step2=rbf_step2, seed=seed, side=side.value, phases=phases,
                            events=events, event_offset=event_offset, min_cycle_s=min_cycle_s, max_cycle_s=max_cycle_s,
-                           n_jobs=resolve_jobs(jobs))
+                           n_jobs=resolve_jobs(jobs), scheduler=scheduler)
     provenance = [{"path": str(f.path), "subject": f.subject, "sha256": sha256_file(f.path)} for f in files]
     with progress_bar(2) as bar:
         task = bar.add_task("Step 1", total=None)
@@ -376,7 +382,8 @@ def train(
         def report(done, total, label):
             bar.update(task, completed=done, total=total, description=label)
 
-        model.fit(samples, files=provenance, progress=report)
+        model.fit(subject_partitions(files, side.value, options), files=provenance, progress=report,
+                  warn=lambda note: err.print(f"gait: {note}", markup=False))
     digest = model.save(out)
     print_training_summary(model, out, digest)
 
@@ -436,6 +443,8 @@ def score(
     out: Out = None,
     side: Annotated[Optional[Side], typer.Option("--side", help="Leg(s) to score; must be among the model's (default: the model's).")] = None,
     seed: Annotated[int, typer.Option("--seed", help="Seed of Step 1 and the bootstrap.")] = 0,
+    jobs: JobsOpt = 0,
+    scheduler: SchedulerOpt = None,
 ) -> None:
     """Score subjects against a reference model by the approximate policy difference (APD, Algorithm 2).
 
@@ -457,8 +466,10 @@ def score(
     files = resolve_inputs(inputs, manifest)
     if subject:
         files = [dataclasses.replace(f, subject=subject) for f in files]
-    legs, failures = analyse_files(files, side.value if side else model.side, model_cycle_options(model), "read")
-    results = score_legs(model, legs, by=by.value, seed=seed)
+    with open_backend(jobs, scheduler) as backend:
+        legs, failures = analyse_files(files, side.value if side else model.side, model_cycle_options(model), "read",
+                                       backend)
+        results = score_legs(model, legs, by=by.value, seed=seed, backend=backend)
     if fmt == ScoreFormat.table:
         print_score_table(results)
     else:

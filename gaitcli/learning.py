@@ -4,8 +4,9 @@
   (Eq. 5) with the number of RBFs chosen by cross-validation over whole
   cycles (Sec. 4.5.2);
 * :class:`NullspacePolicy` learns the shared policy ``pi`` from all the
-  Step-1 predictions in closed form (Eq. 7), scikit-learn style: parameters in
-  ``__init__``, learned attributes ending in ``_``.
+  Step-1 predictions in closed form (Eq. 7) as a map-reduce: each partition's
+  normal equations (:func:`step2_share`, on a worker) are summed in a fixed
+  order and solved; parameters in ``__init__``, learned attributes ending in ``_``.
 
 Both are also used by scoring (Algorithm 2 re-uses Step 1 for a new subject).
 """
@@ -13,12 +14,12 @@ Both are also used by scoring (Algorithm 2 re-uses Step 1 for a new subject).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
 from gaitcli.nullspace import (
     fit_step1,
-    policy_variance,
     ridge_regression,
     select_n_rbf,
     solve_step2,
@@ -100,7 +101,8 @@ class NullspaceComponent:
 
 
 def fit_nullspace_component(
-    X: np.ndarray, U: np.ndarray, cycles: np.ndarray, options: Step1Options = Step1Options()
+    X: np.ndarray, U: np.ndarray, cycles: np.ndarray, options: Step1Options = Step1Options(),
+    prior: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> NullspaceComponent:
     """Learn the nullspace component of one subset ``D_{i,k}`` (paper Eq. 5).
 
@@ -115,6 +117,11 @@ def fit_nullspace_component(
     cycles : ndarray of int (n,)
         Cycle id of each sample.
     options : Step1Options
+    prior : callable, optional
+        A policy guess (states to actions), e.g. the reference policy when
+        scoring a new subject.  Eq. (5) is not convex: the final fit is also
+        started from the regression of ``prior(X)`` on the basis, and the start
+        reaching the lower Eq. (5) cost wins (:func:`gaitcli.nullspace.fit_step1`).
     """
     n_all = X.shape[0]
     n_cycles = int(np.unique(cycles).size)
@@ -141,7 +148,8 @@ def fit_nullspace_component(
         best = candidates[0] if candidates else min(fitting)
     basis = fit_basis(X, best, seed=options.seed)
     Phi = basis(X)
-    res = fit_step1(Phi, U, **fit_kw)
+    extra = () if prior is None else (ridge_regression(Phi, prior(X)),)
+    res = fit_step1(Phi, U, extra_starts=extra, **fit_kw)
     V = Phi @ res.W.T
     u2 = float(np.mean(np.einsum("nd,nd->n", U, U)))
     v2 = float(np.mean(np.einsum("nd,nd->n", V, V)))
@@ -157,6 +165,56 @@ def fit_nullspace_component(
         n_cycles=n_cycles,
         status=res.status,
     )
+
+
+@dataclass(frozen=True, eq=False)
+class Step2Share:
+    """One partition's share of the Step-2 and baseline normal equations (summed over partitions).
+
+    Attributes
+    ----------
+    G, h : ndarray
+        Eq. (7) normal equations of the partition (:func:`gaitcli.nullspace.step2_normal_equations`).
+    n_used : int
+        Samples kept (``|u_ns| >= v_min``).
+    ZZ, ZU : ndarray
+        ``Z^T Z`` and ``Z^T U`` of the linear template, ``Z = [x, 1]``.
+    PP, PU : ndarray
+        ``Phi^T Phi`` and ``Phi^T U`` of the RBF template (the policy's basis).
+    """
+
+    G: np.ndarray
+    h: np.ndarray
+    n_used: int
+    ZZ: np.ndarray
+    ZU: np.ndarray
+    PP: np.ndarray
+    PU: np.ndarray
+
+
+def step2_share(basis: RBFBasis, X: np.ndarray, V: np.ndarray, U: np.ndarray, v_min: float) -> Step2Share:
+    """The normal equations of one partition (the map of Step 2's map-reduce; runs on a worker).
+
+    Parameters
+    ----------
+    basis : RBFBasis
+        The policy's basis (fitted on the pooled states before the map).
+    X, V, U : ndarray (n, d)
+        States, Step-1 predictions ``u_ns`` and raw actions of the partition.
+    v_min : float
+        The pooled floor on ``|u_ns|`` (the same for every partition).
+    """
+    Phi = basis(X)
+    G, h, n_used, _ = step2_normal_equations(Phi, V, v_min)
+    Z = np.column_stack([X, np.ones(X.shape[0])])
+    return Step2Share(G, h, n_used, Z.T @ Z, Z.T @ U, Phi.T @ Phi, Phi.T @ U)
+
+
+def _ridge_solve(G: np.ndarray, H: np.ndarray, ridge: float) -> np.ndarray:
+    """``((G + ridge I)^{-1} H)^T`` in C order, as :func:`gaitcli.nullspace.ridge_regression` from summed normal equations."""
+    import scipy.linalg
+
+    return np.ascontiguousarray(scipy.linalg.solve(G + ridge * np.eye(G.shape[0]), H, assume_a="pos").T)
 
 
 @dataclass
@@ -182,14 +240,17 @@ class NullspacePolicy:
     W_ : ndarray (d, M)
     v_min_ : float
     G_, h_ : ndarray
-        Summed normal equations (kept so a subject's share can be removed
-        for leave-one-subject-out calibration).
+        Summed normal equations.
+    group_normal_ : dict of int to (G, h, n_used)
+        Each group's share (kept so a subject's share can be removed for
+        leave-one-subject-out calibration, :meth:`without`).
     rank_ : int
     cond_ : float
     n_used_, n_dropped_ : int
     sigma2_ : float
         Total (population) variance of ``pi`` over the training states; the
-        normaliser of UPE (Eq. 8) and APD (Eq. 11).
+        normaliser of UPE (Eq. 8) and APD (Eq. 11).  Set by the caller, who
+        holds the training states (:meth:`gaitcli.model.ReferenceModel.fit`).
     """
 
     n_rbf: int = 50
@@ -198,36 +259,40 @@ class NullspacePolicy:
     seed: int = 0
     basis_: RBFBasis | None = field(default=None, init=False, repr=False)
 
-    def fit(self, X: np.ndarray, V: np.ndarray, groups: np.ndarray | None = None) -> "NullspacePolicy":
-        """Learn ``pi`` from pooled states ``X`` and Step-1 predictions ``V`` (Algorithm 1, lines 6-7).
+    def fit_basis(self, X: np.ndarray) -> RBFBasis:
+        """The policy's basis: k-means centres of (a subsample of) the pooled training states."""
+        return fit_basis(X, self.n_rbf, seed=self.seed)
+
+    def v_min(self, sum_sq_v: float, n: int) -> float:
+        """The pooled floor ``rel_v_min * RMS|u_ns|`` from ``sum |u_ns|^2`` over ``n`` samples."""
+        return self.rel_v_min * float(np.sqrt(sum_sq_v / n))
+
+    def fit_normal_equations(self, basis: RBFBasis, v_min: float, shares: list[tuple[np.ndarray, np.ndarray, int]],
+                             n_samples: int) -> "NullspacePolicy":
+        """Solve Eq. (7) from the groups' normal equations (the reduce of Step 2's map-reduce).
 
         Parameters
         ----------
-        X, V : ndarray (n, d)
-        groups : ndarray (n,), optional
-            A label per sample (e.g. subject index); the normal equations of
-            each group are kept in ``group_normal_`` for :meth:`without`.
+        basis : RBFBasis
+        v_min : float
+            The floor every share was computed with.
+        shares : list of (G, h, n_used)
+            One per group (e.g. subject and side), summed in list order, so
+            the result does not depend on where or when they were computed.
+        n_samples : int
+            All samples, dropped ones included.
         """
-        self.basis_ = fit_basis(X, self.n_rbf, seed=self.seed)
-        Phi = self.basis_(X)
-        self.v_min_ = self.rel_v_min * float(np.sqrt(np.mean(np.einsum("nd,nd->n", V, V))))
-        self.d_ = X.shape[1]
-        self.group_normal_ = {}
-        if groups is None:
-            groups = np.zeros(X.shape[0], int)
-        G = h = None
-        n_used = 0
-        for g in np.unique(groups):
-            m = groups == g
-            Gg, hg, ng, _ = step2_normal_equations(Phi[m], V[m], self.v_min_)
-            self.group_normal_[int(g)] = (Gg, hg, ng)
-            G = Gg if G is None else G + Gg
-            h = hg if h is None else h + hg
-            n_used += ng
+        self.basis_, self.v_min_ = basis, v_min
+        self.d_ = shares[0][1].size // basis.n_centres
+        self.group_normal_ = dict(enumerate(shares))
+        G, h = shares[0][0].copy(), shares[0][1].copy()
+        for Gg, hg, _ in shares[1:]:
+            G += Gg
+            h += hg
         self.G_, self.h_ = G, h
-        self.n_used_, self.n_dropped_ = n_used, X.shape[0] - n_used
+        self.n_used_ = sum(n for _, _, n in shares)
+        self.n_dropped_ = n_samples - self.n_used_
         self._solve(G, h)
-        self.sigma2_ = policy_variance(self.predict(X))
         return self
 
     def _solve(self, G: np.ndarray, h: np.ndarray) -> None:
@@ -239,19 +304,26 @@ class NullspacePolicy:
 
         Step 1 fits and the basis are unchanged (they do not depend on the
         other subjects), so leave-one-subject-out needs only this re-solve.
+        The result carries no normal equations (it is cheap to send to a worker).
         """
         Gg, hg, _ = self.group_normal_[group]
+        other = self.predictor()
+        other._solve(self.G_ - Gg, self.h_ - hg)
+        return other
+
+    def predictor(self) -> "NullspacePolicy":
+        """A copy with the basis and weights only, without the normal equations."""
         other = NullspacePolicy(self.n_rbf, self.rel_reg, self.rel_v_min, self.seed)
         other.basis_, other.v_min_, other.d_ = self.basis_, self.v_min_, self.d_
+        other.W_ = self.W_
         other.group_normal_ = {}
-        other._solve(self.G_ - Gg, self.h_ - hg)
-        other.sigma2_ = self.sigma2_
+        other.sigma2_ = getattr(self, "sigma2_", float("nan"))
         return other
 
     def predict(self, X: np.ndarray) -> np.ndarray:
         """``pi(x)`` at states X, shape (n, d)."""
         if self.basis_ is None:
-            raise RuntimeError("NullspacePolicy is not fitted; call fit first")
+            raise RuntimeError("NullspacePolicy is not fitted; call fit_normal_equations first")
         return self.basis_(X) @ self.W_.T
 
 
@@ -261,9 +333,9 @@ class LinearTemplate:
 
     ridge: float = 1e-8
 
-    def fit(self, X: np.ndarray, U: np.ndarray) -> "LinearTemplate":
-        Z = np.column_stack([X, np.ones(X.shape[0])])
-        self.B_ = ridge_regression(Z, U, self.ridge)
+    def fit_normal_equations(self, ZZ: np.ndarray, ZU: np.ndarray) -> "LinearTemplate":
+        """Ridge solution from summed ``Z^T Z`` and ``Z^T U`` (:class:`Step2Share`)."""
+        self.B_ = _ridge_solve(ZZ, ZU, self.ridge)
         return self
 
     def predict(self, X: np.ndarray) -> np.ndarray:
@@ -278,9 +350,10 @@ class RBFTemplate:
     ridge: float = 1e-8
     seed: int = 0
 
-    def fit(self, X: np.ndarray, U: np.ndarray) -> "RBFTemplate":
-        self.basis_ = fit_basis(X, self.n_rbf, seed=self.seed)
-        self.W_ = ridge_regression(self.basis_(X), U, self.ridge)
+    def fit_normal_equations(self, basis: RBFBasis, PP: np.ndarray, PU: np.ndarray) -> "RBFTemplate":
+        """Ridge solution on ``basis`` from summed ``Phi^T Phi`` and ``Phi^T U`` (:class:`Step2Share`)."""
+        self.basis_ = basis
+        self.W_ = _ridge_solve(PP, PU, self.ridge)
         return self
 
     def predict(self, X: np.ndarray) -> np.ndarray:

@@ -20,18 +20,20 @@ import io
 import json
 import time
 import zipfile
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Callable, Protocol, Sequence
 
 import numpy as np
 
 from gaitcli import __version__
 from gaitcli.errors import GaitDataError
 from gaitcli.io.atomic import atomic_path
-from gaitcli.learning import LinearTemplate, NullspacePolicy, RBFTemplate, Step1Options
-from gaitcli.rbf import RBFBasis
+from gaitcli.learning import LinearTemplate, NullspacePolicy, RBFTemplate, Step1Options, Step2Share, step2_share
+from gaitcli.parallel import Backend, parallel_map
+from gaitcli.rbf import MAX_KMEANS_POINTS, RBFBasis
 from gaitcli.samples import Samples, cycle_curves
-from gaitcli.scoring import Calibration, PhaseFit, approximate_policy_difference, fit_phases
+from gaitcli.scoring import Calibration, approximate_policy_difference, fit_phases
 from gaitcli.threads import single_threaded_blas
 
 SCHEMA_VERSION = 1
@@ -59,8 +61,11 @@ class ReferenceModel:
         The event offset (frames) and cycle bounds used in training; scoring
         uses the same.
     n_jobs : int, default=1
-        Worker processes for the independent Step-1 fits (results do not
-        depend on it; not stored in the model file).
+        Worker processes for the per-subject tasks of :meth:`fit` (results
+        do not depend on it; not stored in the model file).
+    scheduler : str, optional
+        Address of a ``dask.distributed`` scheduler to run the tasks on
+        instead (same results; not stored in the model file).
 
     Attributes
     ----------
@@ -81,7 +86,8 @@ class ReferenceModel:
         Training files (path, subject, sha256).
     n_phases_ : int
     timings_ : dict of str to float
-        Wall time of each stage of the last fit (not saved: files stay deterministic).
+        Wall time of each stage of the last fit (``step1`` includes loading the
+        partitions, ``step2`` the baselines; not saved: files stay deterministic).
     score_n_rbf_ : dict of int to int
         Number of Step-1 RBFs per phase used when scoring (median of the
         cross-validated choices in training).
@@ -102,6 +108,7 @@ class ReferenceModel:
         min_cycle_s: float = 0.6,
         max_cycle_s: float = 2.5,
         n_jobs: int = 1,
+        scheduler: str | None = None,
     ):
         self.step1 = step1
         self.n_rbf_step2 = n_rbf_step2
@@ -115,100 +122,127 @@ class ReferenceModel:
         self.min_cycle_s = min_cycle_s
         self.max_cycle_s = max_cycle_s
         self.n_jobs = n_jobs
+        self.scheduler = scheduler
 
     # ------------------------------------------------------------------ fit
-    def fit(self, samples: Samples, *, files: list[dict] | None = None, progress=None) -> "ReferenceModel":
-        """Learn ``pi_ref`` from healthy samples (Algorithm 1) and calibrate it.
+    def fit(self, data: "Samples | Sequence[Partition]", *, files: list[dict] | None = None, progress=None,
+            warn: Callable[[str], None] | None = None) -> "ReferenceModel":
+        """Learn ``pi_ref`` from healthy subjects (Algorithm 1) and calibrate it.
+
+        The work is split by subject (a *partition*) and runs in three maps
+        on ``n_jobs`` worker processes or the Dask cluster at ``scheduler``
+        (:mod:`gaitcli.parallel`); each task loads its own subject, so the
+        pooled samples are never held in one process:
+
+        1. Step 1 (Eq. 5) per side and phase; returns the components, a
+           subsample of the states for the policy's k-means basis, the
+           cycle-curve sums and counts;
+        2. Step 2 (Eq. 7) and the baselines: each partition returns its normal
+           equations (:func:`gaitcli.learning.step2_share`); they are summed
+           here in subject order and solved;
+        3. calibration: each (subject, side) is scored as a new subject would
+           be, against Step 2 re-solved without its own share
+           (:meth:`NullspacePolicy.without`; the Step-1 fits of the other
+           subjects are not repeated), plus its share of ``sigma^2_ref``.
+
+        Results are reduced in subject order, so the model does not depend on
+        the backend or the number of workers.
 
         Parameters
         ----------
-        samples : Samples
-            Accepted, phase-labelled cycles of the healthy cohort.
+        data : Samples or sequence of partitions
+            Accepted, phase-labelled cycles of the healthy cohort, or one
+            partition per subject: objects with ``subject`` and ``load() ->
+            (Samples, notes)``, such as :class:`gaitcli.ingest.SubjectRecordings`
+            (read where they are processed).
         files : list of dict, optional
             Provenance of the training files.
         progress : callable, optional
-            ``progress(done, total, label)`` after each Step-1 subset.
+            ``progress(done, total, label)`` after each task.
+        warn : callable, optional
+            Called with each note of the partitions (e.g. a leg without cycles).
 
         Raises
         ------
         GaitDataError
             Fewer than 2 subjects, or a subject-phase with too few cycles.
         """
-        with single_threaded_blas():
-            return self._fit(samples, files, progress)
+        parts = sorted(_partitions(data) if isinstance(data, Samples) else data, key=lambda p: p.subject)
+        with single_threaded_blas(), Backend(self.n_jobs, self.scheduler) as backend:
+            return self._fit(parts, files, progress, warn or (lambda note: None), backend)
 
-    def _fit(self, samples: Samples, files: list[dict] | None, progress) -> "ReferenceModel":
-        groups = sorted({(s, side) for s, side, _ in samples.groups()})
-        if len({s for s, _ in groups}) < 2:
-            raise GaitDataError(
-                f"training needs at least 2 healthy subjects with accepted cycles, found {len({s for s, _ in groups})}"
-            )
-        keys = samples.groups()
+    def _fit(self, parts: list, files, progress, warn, backend: Backend) -> "ReferenceModel":
         clock = time.perf_counter
         self.timings_ = {}
         t0 = clock()
-        self.components_ = {}
-        fits_by_group: dict[tuple[str, str], list[PhaseFit]] = {g: [] for g in groups}
-        subsets = []
-        for subject, side, k in keys:
-            sub = samples.subset(subject, side, k)
-            if sub.n_cycles() < 3:
-                raise GaitDataError(
-                    f"subject {subject!r} {side} phase {k} has {sub.n_cycles()} accepted cycles; "
-                    "training needs at least 3 per subject"
-                )
-            subsets.append(sub)
-        labels = [f"Step 1 {s} {side} phase {k}" for s, side, k in keys]
-        step1_fits = parallel_map(_fit_one, [(sub, self.step1, None) for sub in subsets], self.n_jobs, progress, labels)
-        for (subject, side, k), (fit,) in zip(keys, step1_fits):
-            self.components_[(subject, side, k)] = fit.component
-            fits_by_group[(subject, side)].append(fit)
+        names = [p.subject for p in parts]
+        step1 = parallel_map(_step1_task, [(p, self.step1) for p in parts], backend, progress,
+                             [f"Step 1 {s}" for s in names])
+        for r in step1:
+            for note in r.notes:
+                warn(note)
+        step1 = [r for r in step1 if r.groups]
+        if len(step1) < 2:
+            raise GaitDataError(f"training needs at least 2 healthy subjects with accepted cycles, found {len(step1)}")
+        parts = [p for p in parts if p.subject in {r.subject for r in step1}]
+        names = [p.subject for p in parts]
+        self.components_ = {key: c for r in step1 for key, c in r.components.items()}
+        groups = [g for r in step1 for g in r.groups]
         self.timings_["step1"] = clock() - t0
         t0 = clock()
-        # Step 2 (Eq. 7) on the pooled (x, u_ns) of every subset; groups = (subject, side)
-        X = np.concatenate([f.X for g in groups for f in fits_by_group[g]])
-        V = np.concatenate([f.V for g in groups for f in fits_by_group[g]])
-        gid = np.concatenate([np.full(f.X.shape[0], i) for i, g in enumerate(groups) for f in fits_by_group[g]])
-        self.policy_ = NullspacePolicy(self.n_rbf_step2, self.rel_reg, seed=self.seed).fit(X, V, gid)
-        self.sigma2_ref_ = self.policy_.sigma2_
+        # Step 2 (Eq. 7): basis and |u_ns| floor from the pooled summaries, then a map-reduce of the
+        # normal equations; groups = (subject, side), in sorted order
+        policy = NullspacePolicy(self.n_rbf_step2, self.rel_reg, seed=self.seed)
+        basis = policy.fit_basis(np.concatenate([r.kmeans_X for r in step1]))
+        n_samples = sum(r.n_samples for r in step1)
+        v_min = policy.v_min(sum(r.sum_sq_v for r in step1), n_samples)
+        shares = parallel_map(_step2_task, [(p, r.components, basis, v_min) for p, r in zip(parts, step1)], backend,
+                              progress, [f"Step 2 {s}" for s in names])
+        shares = [share for per_part in shares for share in per_part]
+        self.policy_ = policy.fit_normal_equations(basis, v_min, [(s.G, s.h, s.n_used) for s in shares], n_samples)
+        # Eq. (3) baselines on the raw (x, u) of the same cohort, from the same map
+        self.linear_ = LinearTemplate().fit_normal_equations(sum(s.ZZ for s in shares),
+                                                             sum(s.ZU for s in shares))
+        self.rbf_ = RBFTemplate(self.n_rbf_step2, seed=self.seed).fit_normal_equations(
+            basis, sum(s.PP for s in shares), sum(s.PU for s in shares))
         self.timings_["step2"] = clock() - t0
         t0 = clock()
-        # Eq. (3) baselines on the raw (x, u) of the same cohort
-        U = np.concatenate([f.U for g in groups for f in fits_by_group[g]])
-        self.linear_ = LinearTemplate().fit(X, U)
-        self.rbf_ = RBFTemplate(self.n_rbf_step2, seed=self.seed).fit(X, U)
-        self.timings_["baselines"] = clock() - t0
-        t0 = clock()
         # a new subject's Step 1 uses, per phase, the median M chosen by cross-validation here
+        phases = sorted({k for _, _, k in self.components_})
         self.score_n_rbf_ = {
-            k: int(np.median([c.n_rbf for (_, _, kk), c in self.components_.items() if kk == k]))
-            for k in sorted({k for _, _, k in keys})
+            k: int(np.median([c.n_rbf for (_, _, kk), c in self.components_.items() if kk == k])) for k in phases
         }
         # leave-one-subject-out calibration: each subject scored exactly as a new subject would be
         # (Step 1 at score_n_rbf_), against Step 2 re-solved without the subject's share
-        self.loso_ = []
-        own = [samples.select((samples.subject == samples.subjects.index(s)) & (samples.side == side)) for s, side in groups]
-        own_fits = parallel_map(_fit_one, [(o, self.step1, self.score_n_rbf_) for o in own], self.n_jobs, progress,
-                                [f"calibration {s} {side}" for s, side in groups])
-        for i, ((subject, side), fits) in enumerate(zip(groups, own_fits)):
-            pi_minus = self.policy_.without(i)
-            apd = approximate_policy_difference(fits, pi_minus.predict, self.sigma2_ref_)
-            self.loso_.append({"subject": subject, "side": side, "apd": apd.value, "apd_phase": list(apd.phase_values)})
+        index = {g: i for i, g in enumerate(groups)}
+        tasks = [(p, r.groups, self.step1, self.score_n_rbf_, self.policy_.predictor(),
+                  [self.policy_.without(index[g]) for g in r.groups]) for p, r in zip(parts, step1)]
+        calib = parallel_map(_calibration_task, tasks, backend, progress, [f"calibration {s}" for s in names])
+        # sigma^2_ref: total population variance of pi_ref over all training states
+        self.sigma2_ref_ = float(_merge_moments([c.policy_moments for c in calib])[2].sum()) / n_samples
+        self.policy_.sigma2_ = self.sigma2_ref_
+        self.loso_ = [{"subject": subject, "side": side, "apd": value / self.sigma2_ref_,
+                       "apd_phase": [v / self.sigma2_ref_ for v in phase_values]}
+                      for c in calib for (subject, side), (value, phase_values) in zip(c.groups, c.apd)]
         self.calibration_ = Calibration.from_scores([r["apd"] for r in self.loso_], self.z_threshold)
         self.timings_["calibration"] = clock() - t0
-        curves, starts = cycle_curves(samples)
+        n_cycles, mean, m2 = _merge_moments([r.curve_moments for r in step1])
+        start_sum = sum(_padded(r.start_sum, max(phases)) for r in step1)
+        start_count = sum(_padded(r.start_count, max(phases)) for r in step1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            start_pct = start_sum / start_count
         self.curves_ = {
-            "mean": curves.mean(axis=0),
-            "sd": curves.std(axis=0, ddof=1) if curves.shape[0] > 1 else np.zeros_like(curves[0]),
-            "phase_start_pct": np.nanmean(starts, axis=0),
+            "mean": mean,
+            "sd": np.sqrt(m2 / (n_cycles - 1)) if n_cycles > 1 else np.zeros_like(mean),
+            "phase_start_pct": start_pct,
         }
         self.cohort_ = {
-            "subjects": sorted({s for s, _ in groups}),
-            "n_cycles": samples.n_cycles(),
-            "n_samples": samples.n,
+            "subjects": [r.subject for r in step1],
+            "n_cycles": n_cycles,
+            "n_samples": n_samples,
         }
         self.files_ = list(files or [])
-        self.n_phases_ = int(max(k for _, _, k in keys))
+        self.n_phases_ = int(max(phases))
         return self
 
     def predict(self, X: np.ndarray) -> np.ndarray:
@@ -382,64 +416,149 @@ class ReferenceModel:
         return model
 
 
-_BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+class Partition(Protocol):
+    """One subject's training data, loaded where it is processed (a worker or this process)."""
+
+    subject: str
+
+    def load(self) -> tuple[Samples, list[str]]:
+        """The subject's samples and notes for the user (e.g. a leg without accepted cycles)."""
 
 
-def _fit_one(args) -> list[PhaseFit]:
-    """Worker: Step 1 and Eq. 10 for the phases of one sample set."""
-    samples, options, n_rbf = args
-    return fit_phases(samples, options, n_rbf)
+@dataclass(frozen=True, eq=False)
+class SubjectSamples:
+    """A :class:`Partition` held in memory: one subject's samples."""
+
+    subject: str
+    samples: Samples
+
+    def load(self) -> tuple[Samples, list[str]]:
+        return self.samples, []
 
 
-def parallel_map(fn, items: list, n_jobs: int, progress=None, labels: list[str] | None = None) -> list:
-    """``[fn(item) for item in items]`` on ``n_jobs`` worker processes, results in input order.
+def _partitions(samples: Samples) -> list[SubjectSamples]:
+    """One in-memory partition per subject with samples."""
+    return [SubjectSamples(name, samples.select(samples.subject == i))
+            for i, name in enumerate(samples.subjects) if np.any(samples.subject == i)]
 
-    Every task is deterministic and independent, so the results equal the
-    serial ones; ``progress(done, total, label)`` is called as tasks finish.
+
+def _moments(A: np.ndarray) -> tuple[int, np.ndarray, np.ndarray]:
+    """``(n, mean, sum of squared deviations)`` over the first axis."""
+    mean = A.mean(axis=0)
+    return A.shape[0], mean, ((A - mean) ** 2).sum(axis=0)
+
+
+def _merge_moments(parts: list[tuple[int, np.ndarray, np.ndarray]]) -> tuple[int, np.ndarray, np.ndarray]:
+    """Chan et al.'s pairwise combination of :func:`_moments`, in list order (deterministic)."""
+    n, mean, m2 = parts[0]
+    for nb, mb, m2b in parts[1:]:
+        total = n + nb
+        delta = mb - mean
+        mean = mean + delta * (nb / total)
+        m2 = m2 + m2b + delta**2 * (n * nb / total)
+        n = total
+    return n, mean, m2
+
+
+def _padded(a: np.ndarray, size: int) -> np.ndarray:
+    return np.pad(a, (0, size - a.size))
+
+
+@dataclass(frozen=True, eq=False)
+class _Step1Result:
+    """What a Step-1 task returns for one subject: models and summaries, no samples."""
+
+    subject: str
+    notes: list[str]
+    groups: list[tuple[str, str]]
+    components: dict
+    n_samples: int
+    sum_sq_v: float
+    kmeans_X: np.ndarray
+    curve_moments: tuple
+    start_sum: np.ndarray
+    start_count: np.ndarray
+
+
+def _step1_task(args) -> _Step1Result:
+    """Worker: Step 1 (Eq. 5) for every side and phase of one subject, and its summaries."""
+    part, options = args
+    samples, notes = part.load()
+    keys = samples.groups()
+    if not keys:
+        return _Step1Result(part.subject, notes, [], {}, 0, 0.0, np.empty((0, 2)), (), np.empty(0), np.empty(0))
+    subsets = []
+    for subject, side, k in keys:
+        sub = samples.subset(subject, side, k)
+        if sub.n_cycles() < 3:
+            raise GaitDataError(
+                f"subject {subject!r} {side} phase {k} has {sub.n_cycles()} accepted cycles; "
+                "training needs at least 3 per subject"
+            )
+        subsets.append(sub)
+    components, states, sum_sq_v = {}, [], 0.0
+    for key, sub in zip(keys, subsets):
+        (fit,) = fit_phases(sub, options)
+        components[key] = fit.component
+        states.append(fit.X)
+        sum_sq_v += float(np.einsum("nd,nd->", fit.V, fit.V))
+    X = np.concatenate(states)  # pooled order: side, then phase
+    curves, starts = cycle_curves(samples)
+    return _Step1Result(
+        subject=part.subject,
+        notes=notes,
+        groups=sorted({(s, side) for s, side, _ in keys}),
+        components=components,
+        n_samples=X.shape[0],
+        sum_sq_v=sum_sq_v,
+        kmeans_X=X[:: -(-X.shape[0] // MAX_KMEANS_POINTS)],
+        curve_moments=_moments(curves),
+        start_sum=np.nansum(starts, axis=0),
+        start_count=np.sum(~np.isnan(starts), axis=0),
+    )
+
+
+def _group_arrays(samples: Samples, components: dict, subject: str, side: str):
+    """``(X, V, U)`` of one (subject, side) in pooled order (by phase), ``V`` from its Step-1 components."""
+    keys = sorted(k for k in components if k[:2] == (subject, side))
+    subs = [samples.subset(*key) for key in keys]
+    V = np.concatenate([components[key].predict(sub.X) for key, sub in zip(keys, subs)])
+    return np.concatenate([s.X for s in subs]), V, np.concatenate([s.U for s in subs])
+
+
+def _step2_task(args) -> list[Step2Share]:
+    """Worker: one subject's share of the Step-2 and baseline normal equations, per side."""
+    part, components, basis, v_min = args
+    samples, _ = part.load()
+    groups = sorted({key[:2] for key in components})
+    return [step2_share(basis, *_group_arrays(samples, components, subject, side), v_min) for subject, side in groups]
+
+
+@dataclass(frozen=True, eq=False)
+class _CalibrationResult:
+    """Leave-one-subject-out APDs of one subject's sides (still to be divided by ``sigma^2_ref``)."""
+
+    groups: list[tuple[str, str]]
+    apd: list[tuple[float, tuple[float, ...]]]
+    policy_moments: tuple
+
+
+def _calibration_task(args) -> _CalibrationResult:
+    """Worker: score each side of one subject as a new subject against Step 2 without its share.
+
+    Also returns the moments of ``pi_ref`` over the subject's training states
+    (its share of ``sigma^2_ref``).
     """
-    total = len(items)
-    if n_jobs <= 1 or total <= 1:
-        out = []
-        for i, item in enumerate(items):
-            out.append(fn(item))
-            if progress is not None:
-                progress(i + 1, total, labels[i] if labels else "")
-        return out
-    import concurrent.futures as cf
-    import multiprocessing as mp
-    import os
-    import signal
-
-    results: list = [None] * total
-    # fresh interpreters with single-threaded BLAS: forked or multi-threaded BLAS pools
-    # oversubscribe the cores and run slower than serial
-    saved = {k: os.environ.get(k) for k in _BLAS_THREAD_VARS}
-    os.environ.update({k: "1" for k in _BLAS_THREAD_VARS})  # inherited by the workers as they start
-    # workers ignore SIGINT: Ctrl-C (sent to the whole process group) is the parent's to
-    # handle, so no worker prints a KeyboardInterrupt traceback
-    pool = cf.ProcessPoolExecutor(max_workers=min(n_jobs, total), mp_context=mp.get_context("spawn"),
-                                  initializer=signal.signal, initargs=(signal.SIGINT, signal.SIG_IGN))
-    with pool:
-        try:
-            futures = {pool.submit(fn, item): i for i, item in enumerate(items)}
-        finally:
-            for k, v in saved.items():
-                if v is None:
-                    os.environ.pop(k, None)
-                else:
-                    os.environ[k] = v
-        try:
-            for done, fut in enumerate(cf.as_completed(futures), start=1):
-                i = futures[fut]
-                results[i] = fut.result()
-                if progress is not None:
-                    progress(done, total, labels[i] if labels else "")
-        except BaseException:
-            for proc in list((getattr(pool, "_processes", None) or {}).values()):
-                proc.terminate()  # stop the running fits now, not after they finish
-            pool.shutdown(wait=False, cancel_futures=True)
-            raise
-    return results
+    part, groups, options, n_rbf, policy, minus = args
+    samples, _ = part.load()
+    apd, predictions = [], []
+    for (subject, side), pi_minus in zip(groups, minus):
+        own = samples.select((samples.subject == samples.subjects.index(subject)) & (samples.side == side))
+        fits = fit_phases(own, options, n_rbf, prior=pi_minus.predict)
+        a = approximate_policy_difference(fits, pi_minus.predict, 1.0)
+        apd.append((a.value, a.phase_values))
+        predictions.append(policy.predict(np.concatenate([f.X for f in fits])))
+    return _CalibrationResult(groups, apd, _moments(np.concatenate(predictions)))
 
 
 def _canonical_json(obj) -> bytes:

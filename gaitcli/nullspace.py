@@ -18,7 +18,7 @@ Nothing here reads files or prints.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -193,6 +193,9 @@ class Step1Result:
         Weights of ``u_ns(x) = W beta(x)``.
     cost_start : float
         ``S(W0) = sum_n r_n^2`` at the ridge-regression start.
+    start : int
+        Which start the solution came from: 0 the ridge-regression start,
+        ``j >= 1`` the ``j``-th of ``extra_starts``.
     cost : float
         ``S(W) = sum_n r_n^2`` at the solution (Eq. 5 with the |v| clamp).
     n_small : int
@@ -219,6 +222,7 @@ class Step1Result:
     status: int
     message: str
     npe: float
+    start: int = 0
 
 
 def fit_step1(
@@ -233,6 +237,7 @@ def fit_step1(
     ftol: float = 1e-10,
     xtol: float = 1e-10,
     gtol: float = 1e-10,
+    extra_starts: Sequence[np.ndarray] = (),
 ) -> Step1Result:
     """Learn the nullspace component ``u_ns = W beta(x)`` of one subset (Eq. 5).
 
@@ -265,6 +270,9 @@ def fit_step1(
         ``least_squares`` tolerances. The defaults (1e-10) reproduce the
         reference toolbox optimum on its demo data to ~1e-11 relative in S and
         ~1e-7 absolute in the predictions.
+    extra_starts : sequence of ndarray (d, M)
+        Further starting weights; the optimisation is run from each and the
+        solution with the lowest ``S(W)`` is kept (ties: the earliest start).
 
     Returns
     -------
@@ -287,38 +295,45 @@ def fit_step1(
     w0 = ridge_regression(Phi, U, ridge).ravel()  # W^0 of Sec. 4.2.1
     r0 = step1_residuals(w0, Phi, U, v_min=v_min)
     kw = {"v_min": v_min}
-    if method == "lm" and jac == "analytic":
-        sol = levenberg_marquardt(
-            step1_residuals, step1_jacobian, w0, args=(Phi, U), kwargs=kw,
-            max_nfev=max_nfev, ftol=ftol, xtol=xtol, gtol=gtol,
-        )
-    else:
-        sol = least_squares(
-            step1_residuals,
-            w0,
-            jac=step1_jacobian if jac == "analytic" else jac,
-            method="lm" if method == "minpack" else method,
-            x_scale=1.0,
-            ftol=ftol,
-            xtol=xtol,
-            gtol=gtol,
-            max_nfev=max_nfev,
-            args=(Phi, U),
-            kwargs=kw,
-        )
-    W = sol.x.reshape(U.shape[1], Phi.shape[1])
-    V, vnorm, _, r = _step1_parts(sol.x, Phi, U, v_min)
-    return Step1Result(
-        W=W,
-        cost_start=float(r0 @ r0),
-        cost=float(r @ r),
-        n_small=int(np.count_nonzero(vnorm < v_min)),
-        v_min=float(v_min),
-        nfev=int(sol.nfev),
-        status=int(sol.status),
-        message=str(sol.message),
-        npe=projection_error(V, U),
-    )
+    shape = (U.shape[1], Phi.shape[1])
+    starts = [w0] + [np.asarray(w, float).reshape(shape).ravel() for w in extra_starts]
+    best = None
+    for j, start in enumerate(starts):
+        if method == "lm" and jac == "analytic":
+            sol = levenberg_marquardt(
+                step1_residuals, step1_jacobian, start, args=(Phi, U), kwargs=kw,
+                max_nfev=max_nfev, ftol=ftol, xtol=xtol, gtol=gtol,
+            )
+        else:
+            sol = least_squares(
+                step1_residuals,
+                start,
+                jac=step1_jacobian if jac == "analytic" else jac,
+                method="lm" if method == "minpack" else method,
+                x_scale=1.0,
+                ftol=ftol,
+                xtol=xtol,
+                gtol=gtol,
+                max_nfev=max_nfev,
+                args=(Phi, U),
+                kwargs=kw,
+            )
+        V, vnorm, _, r = _step1_parts(sol.x, Phi, U, v_min)
+        cost = float(r @ r)
+        if best is None or cost < best.cost:
+            best = Step1Result(
+                W=sol.x.reshape(shape),
+                cost_start=float(r0 @ r0),
+                cost=cost,
+                n_small=int(np.count_nonzero(vnorm < v_min)),
+                v_min=float(v_min),
+                nfev=int(sol.nfev),
+                status=int(sol.status),
+                message=str(sol.message),
+                npe=projection_error(V, U),
+                start=j,
+            )
+    return best
 
 
 @dataclass(frozen=True)

@@ -56,19 +56,25 @@ class PhaseFit:
 
 
 def fit_phases(
-    samples: Samples, options: Step1Options = Step1Options(), n_rbf: dict[int, int] | None = None
+    samples: Samples, options: Step1Options = Step1Options(), n_rbf: dict[int, int] | None = None,
+    prior: Policy | None = None,
 ) -> list[PhaseFit]:
     """Algorithm 2, lines 1-5: Step 1 and the constraint estimate per phase.
 
     ``samples`` must hold one subject and side.  ``n_rbf`` fixes the number of
-    RBFs per phase (no cross-validation), as scoring does.
+    RBFs per phase (no cross-validation), as scoring does.  ``prior`` (scoring:
+    the reference policy) is a second start of Eq. (5); the start with the lower
+    Eq. (5) cost on the subject's own data wins, so a prior cannot pull the fit
+    toward the reference, only out of a worse local minimum (on simulated
+    phase-3 data the regression start ends with ``v`` along the task and a
+    constraint estimate 45 deg off, at 10-30 times the cost).
     """
     fits = []
     for k in sorted(np.unique(samples.phase)):
         m = samples.phase == k
         X, U, cyc = samples.X[m], samples.U[m], samples.cycle[m]
         opts = replace(options, n_rbf=(n_rbf[int(k)],)) if n_rbf and int(k) in n_rbf else options
-        comp = fit_nullspace_component(X, U, cyc, opts)
+        comp = fit_nullspace_component(X, U, cyc, opts, prior=prior)
         V = comp.predict(X)
         fits.append(PhaseFit(int(k), X, U, cyc, comp, V, estimate_constraint(V)))
     return fits
@@ -263,7 +269,7 @@ def score_subject(model, samples: Samples, *, subject: str, side: str, group: st
         The subject's accepted cycles of one side, labelled with the model's
         phase model.
     """
-    fits = fit_phases(samples, model.step1, model.score_n_rbf_)
+    fits = fit_phases(samples, model.step1, model.score_n_rbf_, prior=model.policy_.predict)
     sigma2 = model.sigma2_ref_
     apd = approximate_policy_difference(fits, model.policy_.predict, sigma2)
     ci = bootstrap_ci(apd, sigma2, n_boot=n_boot, seed=seed)

@@ -5,7 +5,7 @@ of samples) across threads, so the last bits of a result would depend on the
 number of cores; Eq. (5) amplifies those bits.  Fitting and scoring therefore
 run inside :func:`single_threaded_blas`, and parallelism comes from worker
 processes over independent subject-phase fits instead
-(:func:`gaitcli.model.parallel_map`).
+(:mod:`gaitcli.parallel`; every task runs inside this context, wherever it runs).
 """
 
 from __future__ import annotations

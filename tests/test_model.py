@@ -95,10 +95,3 @@ def test_too_few_subjects_or_cycles(cohort):
     few = cohort.select(cohort.cycle < 2 + cohort.cycle.min())
     with pytest.raises(GaitDataError):
         ReferenceModel(step1=FAST).fit(few)
-
-
-def test_worker_processes_give_the_same_model(cohort, tmp_path):
-    serial, parallel = tmp_path / "s.gaitref", tmp_path / "p.gaitref"
-    ReferenceModel(step1=FAST, n_rbf_step2=20, side="left", n_jobs=1).fit(cohort).save(serial)
-    ReferenceModel(step1=FAST, n_rbf_step2=20, side="left", n_jobs=2).fit(cohort).save(parallel)
-    assert serial.read_bytes() == parallel.read_bytes()

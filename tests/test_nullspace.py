@@ -376,3 +376,29 @@ def test_levenberg_marquardt_is_bitwise_reproducible_and_matches_scipy():
     scipy_fit = fit_step1(Phi, U, method="minpack")
     assert ref.cost == pytest.approx(scipy_fit.cost, rel=1e-6, abs=1e-12)
     np.testing.assert_allclose(Phi @ ref.W.T, Phi @ scipy_fit.W.T, atol=1e-5)
+
+
+def test_step1_extra_start_escapes_the_task_dominated_local_minimum():
+    """Eq. 5 is not convex: on simulated phase-3 data (fast knee extension along A = [0.1, 0.99])
+    the regression start ends with v partly along the task; a start from the true policy reaches
+    the global minimum (cost ~0, the exact constraint), and fit_step1 keeps the lower cost."""
+    from gaitcli import simulate as sm
+
+    policy = sm.LinearPolicy()
+    X, U = [], []
+    for cadence in sm.CADENCES_SPM:
+        trial = sm.simulate_trial("S4", cadence, n_cycles=5, seed=7)
+        m = trial.left.phase == 3
+        X.append(trial.left.x[m])
+        U.append(trial.left.u[m])
+    X, U = np.concatenate(X), np.concatenate(U)
+    Phi = fit_basis(X, 40, seed=0)(X)
+    alone = fit_step1(Phi, U, max_nfev=100)
+    both = fit_step1(Phi, U, max_nfev=100, extra_starts=[ridge_regression(Phi, policy(X))])
+    true_theta = np.rad2deg(np.arctan2(0.99, 0.1))
+    assert both.start == 1 and both.cost < 1e-6 and alone.cost > 1e4 * max(both.cost, 1e-12)
+    assert abs(np.rad2deg(estimate_constraint(Phi @ both.W.T).theta) - true_theta) < 0.1
+    assert abs(np.rad2deg(estimate_constraint(Phi @ alone.W.T).theta) - true_theta) > 5
+    # the regression start given again ties with itself: the first start is kept
+    again = fit_step1(Phi, U, max_nfev=100, extra_starts=[ridge_regression(Phi, U)])
+    assert again.start == 0 and np.array_equal(again.W, alone.W)

@@ -1,0 +1,230 @@
+"""Execution backends: the same independent tasks serially, on local worker processes, or on Dask.
+
+Every command's work is a list of independent, deterministic tasks (one file,
+one subject, one subject-side score) whose results are combined in input
+order, so the output does not depend on where the tasks ran:
+
+* :class:`Backend` with ``n_jobs=1``: in this process;
+* ``n_jobs > 1``: a pool of spawned worker processes (fresh interpreters with
+  single-threaded BLAS, ignoring SIGINT so that Ctrl-C is the parent's to
+  handle), started on first use and reused by every later map of the same
+  ``with`` block;
+* ``scheduler="tcp://host:port"``: a ``dask.distributed`` cluster.  dask is
+  imported only then (``pip install gaitcli[dask]``); workers must see the
+  input files at the same paths, since tasks are given paths, not arrays.
+
+:func:`parallel_map` is ``[fn(item) for item in items]`` on a backend; tasks
+run under :func:`gaitcli.threads.single_threaded_blas` wherever they run.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Callable, Sequence
+
+from gaitcli.errors import GaitUsageError
+from gaitcli.threads import single_threaded_blas
+
+#: Environment variable read by the CLI when ``--scheduler`` is not given.
+SCHEDULER_ENV = "GAIT_SCHEDULER"
+_BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+Progress = Callable[[int, int, str], None]
+
+
+def _run_task(fn: Callable, item):
+    """One task, with single-threaded BLAS (bitwise-reproducible reductions)."""
+    with single_threaded_blas():
+        return fn(item)
+
+
+def _ignore_sigint() -> None:
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+class Backend:
+    """Where independent tasks run: here, on worker processes, or on a Dask cluster.
+
+    Use as a context manager; worker processes or the cluster connection are
+    opened on first use and closed on exit.
+
+    Parameters
+    ----------
+    n_jobs : int, default=1
+        Worker processes (1 = in this process).  Ignored with ``scheduler``.
+    scheduler : str, optional
+        Address of a ``dask.distributed`` scheduler, e.g. ``tcp://10.0.0.5:8786``.
+
+    Raises
+    ------
+    GaitUsageError
+        ``scheduler`` given but dask is not installed or the scheduler cannot
+        be reached (raised by :meth:`__enter__`).
+    """
+
+    def __init__(self, n_jobs: int = 1, scheduler: str | None = None):
+        if n_jobs < 1:
+            raise ValueError(f"n_jobs must be >= 1, got {n_jobs}")
+        self.n_jobs = n_jobs
+        self.scheduler = scheduler or None
+        self._pool = None
+        self._client = None
+
+    def __enter__(self) -> "Backend":
+        if self.scheduler:
+            self._client = connect(self.scheduler)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Stop the worker processes and disconnect from the cluster."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+        if self._client is not None:
+            self._client.close()
+            self._client = None
+
+    @property
+    def parallel(self) -> bool:
+        """Whether tasks leave this process."""
+        return bool(self.scheduler) or self.n_jobs > 1
+
+    def _executor(self):
+        """``(submit, as_completed, abort)`` of the process pool or the Dask client."""
+        if self.scheduler:
+            if self._client is None:
+                self._client = connect(self.scheduler)
+            from distributed import as_completed
+
+            client = self._client
+            return (lambda fn, item: client.submit(_run_task, fn, item, pure=False)), \
+                (lambda futures: as_completed(futures, loop=client.loop)), (lambda futures: client.cancel(list(futures)))
+        import concurrent.futures as cf
+
+        if self._pool is None:
+            self._pool = _start_pool(self.n_jobs)
+        pool = self._pool
+
+        def abort(futures) -> None:
+            for proc in list((getattr(pool, "_processes", None) or {}).values()):
+                proc.terminate()  # stop the running tasks now, not after they finish
+            pool.shutdown(wait=False, cancel_futures=True)
+            self._pool = None
+
+        return (lambda fn, item: pool.submit(_run_task, fn, item)), cf.as_completed, abort
+
+
+def _start_pool(n_jobs: int):
+    """A spawn-context process pool whose workers ignore SIGINT and use single-threaded BLAS."""
+    import concurrent.futures as cf
+    import multiprocessing as mp
+
+    # fresh interpreters with single-threaded BLAS: forked or multi-threaded BLAS pools
+    # oversubscribe the cores and run slower than serial
+    saved = {k: os.environ.get(k) for k in _BLAS_THREAD_VARS}
+    os.environ.update({k: "1" for k in _BLAS_THREAD_VARS})  # inherited by the workers as they start
+    pool = cf.ProcessPoolExecutor(max_workers=n_jobs, mp_context=mp.get_context("spawn"), initializer=_ignore_sigint)
+    try:
+        # start every worker now, while the environment is set (the pool spawns lazily)
+        for fut in [pool.submit(int, 0) for _ in range(n_jobs)]:
+            fut.result()
+    except BaseException:
+        for proc in list((getattr(pool, "_processes", None) or {}).values()):
+            proc.terminate()
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+    return pool
+
+
+def connect(address: str, timeout_s: float = 10.0):
+    """A ``distributed.Client`` for ``address``, or a one-line usage error.
+
+    Raises
+    ------
+    GaitUsageError
+        dask is not installed, or no scheduler answers at ``address``.
+    """
+    try:
+        from distributed import Client
+    except ImportError:
+        raise GaitUsageError(
+            f"--scheduler {address} needs dask; install it with: pip install 'gaitcli[dask]'"
+        ) from None
+    try:
+        return Client(address, timeout=timeout_s, set_as_default=False)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise GaitUsageError(
+            f"cannot reach the Dask scheduler at {address!r} ({type(exc).__name__}: {' '.join(str(exc).split())[:200]})"
+        ) from None
+
+
+def parallel_map(fn: Callable, items: Sequence, backend: Backend | None = None, progress: Progress | None = None,
+                 labels: Sequence[str] | None = None) -> list:
+    """``[fn(item) for item in items]`` on ``backend``, results in input order.
+
+    Every task must be deterministic and independent (``fn`` a module-level
+    function, items picklable), so the results equal the serial ones.  With a
+    single item, or a serial backend, the tasks run in this process.
+
+    Parameters
+    ----------
+    fn : callable
+    items : sequence
+    backend : Backend, optional
+        Default: serial.
+    progress : callable, optional
+        ``progress(done, total, label)`` as tasks finish.
+    labels : sequence of str, optional
+        A label per item for ``progress``.
+
+    Raises
+    ------
+    Exception
+        A task's exception: the one of the first failing item in input
+        order (as serially); the remaining tasks are cancelled.
+    """
+    total = len(items)
+    label = (lambda i: labels[i]) if labels else (lambda i: "")
+    if backend is None or not backend.parallel or total <= 1:
+        out = []
+        for i, item in enumerate(items):
+            out.append(_run_task(fn, item))
+            if progress is not None:
+                progress(i + 1, total, label(i))
+        return out
+    submit, as_completed, abort = backend._executor()
+    futures = {submit(fn, item): i for i, item in enumerate(items)}
+    results: list = [None] * total
+    finished = [False] * total
+    first_error: tuple[int, BaseException] | None = None
+    try:
+        for done, fut in enumerate(as_completed(list(futures)), start=1):
+            i = futures[fut]
+            exc = fut.exception()
+            if exc is None:
+                results[i] = fut.result()
+                if progress is not None:
+                    progress(done, total, label(i))
+            elif first_error is None or i < first_error[0]:
+                first_error = (i, exc)
+            finished[i] = True
+            if first_error is not None and all(finished[: first_error[0]]):
+                break  # every earlier item succeeded: this is the error a serial run raises
+    except BaseException:
+        abort(futures)
+        raise
+    if first_error is not None:
+        abort(futures)
+        raise first_error[1]
+    return results
