@@ -228,7 +228,8 @@ def apd_task(seed: int, ref_policy: str, cfg: dict, n_cycles: int | None = None,
 
 
 def kin_task(seed: int, cfg: dict):
-    """The same experiment through MVNX files: Zeni events + Table II phases vs the simulator's labels."""
+    """The same experiment through MVNX files: file angles, footContacts events, Table II phases from the
+    angles, Savitzky-Golay u, vs the simulator's labels and exact u."""
     from gaitcli.dataset import InputFile
     from gaitcli.gaitcycle import analyse_leg
     from gaitcli.ingest import load_legs
@@ -243,8 +244,7 @@ def kin_task(seed: int, cfg: dict):
         kin, truth = {}, {}
         for g, (subs, pol, sd) in groups.items():
             d = Path(tmp) / g
-            simulate_dataset(d, subjects=list(subs), cadences=CAD, n_cycles=n_cycles, policy=pol,
-                             contacts=False, seed=sd)
+            simulate_dataset(d, subjects=list(subs), cadences=CAD, n_cycles=n_cycles, policy=pol, seed=sd)
             legs = []
             for p in sorted(d.rglob("*.mvnx")):
                 item = InputFile(p, p.parent.name)
@@ -840,7 +840,7 @@ def render(args, cfg, f10, apds, rob, kin, fig11, files, outp, s, wall) -> str:
               f"{fmt(d['median_abnormal_apd'])} | {d['ratio_apd']:.2f} |")
         if "kinematics" in s["robustness"]:
             for src, e in s["robustness"]["kinematics"].items():
-                nm = ("MVNX without contacts -> `load_legs` -> Zeni events, Table II phases -> `collect_samples`"
+                nm = ("MVNX -> `load_legs` -> footContacts events, Table II phases from the angles -> `collect_samples`"
                       if src == "kinematic" else "the same trials, simulator labels and exact u")
                 w(f"| {nm} | {'all' if e['all_separated'] else 'not all'} of {cfg['kin_seeds']} | "
                   f"{fmt(e['median_normal_apd'])} | {fmt(e['median_abnormal_apd'])} | {e['ratio_apd']:.2f} |")
@@ -881,7 +881,8 @@ def FIG10_TEXT(s):
     out.append("* UPE claim: not reproduced in " + ", ".join(f"({c})" for c in d if not d[c]["upe_reproduced"])
                + (". The proposed UPE is above linear regression's in " + ", ".join(f"({c})" for c in worse_lin)
                   if worse_lin else "") + ", with a large fold-to-fold SD.  The reason is identifiability "
-               "(Sec. 4.3.3), and the model says so itself: Step 2 reports a rank of about 20-23 of its 100 weights "
+               "(Sec. 4.3.3), and the model says so itself: Step 2 reports a rank of "
+               f"{min(min(d[c]['rank']) for c in d)}-{max(max(d[c]['rank']) for c in d)} of its 100 weights "
                "in every fold (`ReferenceModel.diagnostics()['step2']`, identifiable = False).  With the Table II "
                "joint constraints each phase has ONE constraint and the three phases visit different regions of "
                "the state space, so near any state only the component of pi in that phase's nullspace is "
@@ -953,8 +954,9 @@ def FIG13_TEXT(s):
                "reproduced when the baselines separate the groups in most seeds (table): in this simulator the "
                "sinusoidal walkers also move differently in joint space, so a template already sees a difference; "
                "the APD's advantage is the size of the gap (ratio of medians), not the existence of one.  The "
-               "RBF network's normal difference is indeed high (about 1-2 in sigma^2_ref units against an APD of "
-               "about 0.1), as the paper says.")
+               "RBF network's normal difference is high, as the paper says (median over speeds "
+               f"{np.median(list(s['fig17']['median_normal_rbf'].values())):.2f} in sigma^2_ref units against an "
+               f"APD of {s['fig13']['linear']['median_normal_apd']:.3f}, linear reference).")
     near = [f"{r} {d['apd_over_true']:.2f}" for r, d in s["fig13"].items()]
     out.append("* Median abnormal APD / true difference: " + ", ".join(near) + ".  The APD measures "
                "|u~_ns - N~ pi_ref|^2 with Step 1 and Eq. (10) estimated on the new subject; Step 1 on the "
@@ -987,9 +989,12 @@ def FIG17_TEXT(s):
         "linear policy may be small at the postures of slower walking.  The paper shows separation at all "
         "three speeds; that part of Fig. 17 is not reproduced." if bad else
         "; the groups separate at every speed.") )
-    out.append("* The RBF network's normal difference " + ("grows" if f["rbf_grows"] else "does not grow monotonically")
-               + " with speed, as the paper reports: the template is the average motion, and faster walking "
-               "departs from it.")
+    rb = f["median_normal_rbf"]
+    out.append("* The RBF network's normal difference "
+               + ("grows with speed, as the paper reports" if f["rbf_grows"] else
+                  f"is {rb['fast'] / rb['slow']:.1f}x higher at fast than at slow speed but not monotonic "
+                  f"(average {100 * (rb['average'] / rb['slow'] - 1):+.0f} % of slow); the paper reports growth")
+               + ": the template is the average motion, and walking at another speed departs from it.")
     return "\n".join(out) + "\n"
 
 
@@ -1012,20 +1017,21 @@ def ROBUST_TEXT(s):
                    "are removed (Step 1 of a new subject has less data), the gap narrows.")
     nz = [d for k, d in r.items() if k.startswith("noise")]
     if nz:
-        out.append("* Measurement noise narrows the gap by an order of magnitude (ratio of medians "
+        out.append("* Measurement noise narrows the gap (ratio of medians "
                    + ", ".join(f"{d['ratio_apd']:.1f}" for d in nz) + f" against {s['fig13']['linear']['ratio_apd']:.0f} "
                    "without noise), mostly because the abnormal APD falls (a likely reason, not tested here: the "
                    "differentiated noise is large next to the nullspace motion and blurs Step 1's u_ns).  With 3 seeds the "
                    "ranking of the two noise levels is not meaningful.")
     if "kinematics" in r:
         e, t = r["kinematics"]["kinematic"], r["kinematics"]["true labels"]
-        out.append(f"* Events and phases from kinematics (Zeni, Table II rules) vs the simulator's labels on the same "
+        out.append(f"* The whole MVNX pipeline (angles as written with 6 decimals, heel strikes from footContacts, Table II "
+                   f"phases found from the angles, u by Savitzky-Golay) vs the simulator's labels and exact u on the same "
                    f"trials: ratio of medians {e['ratio_apd']:.1f} vs {t['ratio_apd']:.1f}; all seeds separated: "
-                   f"{'yes' if e['all_separated'] else 'no'} vs {'yes' if t['all_separated'] else 'no'}.  The kinematic "
-                   "pipeline rejects many simulated cycles (counts above; in a spot check of the rejection reasons mostly 'phase 1 end (r1 < -0.8 r1 at heel "
-                   "strike) not reached', and at 140 spm also cycles 'too short for walking' when Zeni misses an "
-                   "event), so it trains and scores on fewer, and biased, cycles.  This is a finding about the "
-                   "pipeline on these simulated walkers (no foot contacts in the files), not a change made here.")
+                   f"{'yes' if e['all_separated'] else 'no'} vs {'yes' if t['all_separated'] else 'no'}.  Without "
+                   "footContacts the pipeline falls back to Zeni's coordinate method, which on these simulated walkers "
+                   "fires 13-41 frames before the true heel strike (the simulated foot is furthest forward that early, "
+                   "see README 'Method notes'), and Table II's phase 1 end is then rarely reached: that case is not "
+                   "scored here.")
     return "\n".join(out) + "\n"
 
 

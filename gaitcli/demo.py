@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -38,13 +39,14 @@ def run_demo(data: Path, out: Path, *, side: str = "left", progress: Callable[[s
     """Train on ``data/reference``, score ``data/test``, report into ``out``.
 
     The left leg is used, as in the paper (its Sec. 6.1.3 starts cycles at the
-    left heel strike and loads the left leg for the abnormal trials).
+    left heel strike and loads the left leg for the abnormal trials).  Training
+    runs on all cores (the model does not depend on the number of workers).
     """
     reference, test = data / "reference", data / "test"
     if not reference.is_dir() or not test.is_dir():
         raise GaitUsageError("expected sample data with reference/ and test/ folders", file=str(data))
     out.mkdir(parents=True, exist_ok=True)
-    model = ReferenceModel(side=side)
+    model = ReferenceModel(side=side, n_jobs=os.cpu_count() or 1)
     options = model_cycle_options(model)
     files, legs = analyse_inputs([reference], side, options)
     progress(f"training on {len(files)} files of {len({f.subject for f in files})} healthy subjects")

@@ -42,8 +42,12 @@ class Step1Options:
     cv_stride : int, default=2
         Every ``cv_stride``-th frame is used during cross-validation (frames
         at 120 Hz are strongly correlated); the final fit uses every frame.
-    max_nfev : int, default=100
-        Levenberg-Marquardt evaluation budget per fit.
+    max_nfev : int, default=400
+        Levenberg-Marquardt evaluation budget per fit.  With 100, many fits on
+        simulated gait stopped at the budget: a new subject's APD was then
+        inflated by fitting error (abnormal 0.15 against a true difference of
+        0.07; normal APD spread 2.2x across speeds); with 400 it is 0.075 and 1.7x
+        (``benchmarks/validate.py --quick --seeds 3``).
     max_samples : int, default=1500
         Step 1 is fitted on at most this many samples of a subset, evenly
         strided over time (120 Hz frames are strongly correlated); the
@@ -55,7 +59,7 @@ class Step1Options:
     n_rbf: tuple[int, ...] = (10, 20, 30, 40, 50)
     cv_folds: int = 3
     cv_stride: int = 2
-    max_nfev: int = 100
+    max_nfev: int = 400
     max_samples: int = 1500
     seed: int = 0
 
