@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import signal
 import sys
 from enum import Enum
 from pathlib import Path
@@ -59,6 +60,9 @@ def command(fn: Callable) -> Callable:
                 raise
             fail(exc)
         except KeyboardInterrupt:
+            # the first Ctrl-C stops the work; a second one must not interrupt the shutdown
+            # (joining the worker pool's threads) with a traceback
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
             err.print("gait: interrupted; no output written", markup=False)
             raise typer.Exit(130) from None
         except BrokenPipeError:

@@ -113,7 +113,7 @@ class Backend:
         def abort(futures) -> None:
             for proc in list((getattr(pool, "_processes", None) or {}).values()):
                 proc.terminate()  # stop the running tasks now, not after they finish
-            pool.shutdown(wait=False, cancel_futures=True)
+            pool.shutdown(wait=True, cancel_futures=True)  # joins the manager thread: no exit-time wakeup of a closed pipe
             self._pool = None
 
         return (lambda fn, item: pool.submit(_run_task, fn, item)), cf.as_completed, abort
@@ -136,7 +136,7 @@ def _start_pool(n_jobs: int):
     except BaseException:
         for proc in list((getattr(pool, "_processes", None) or {}).values()):
             proc.terminate()
-        pool.shutdown(wait=False, cancel_futures=True)
+        pool.shutdown(wait=True, cancel_futures=True)  # joins the manager thread: no exit-time wakeup of a closed pipe
         raise
     finally:
         for k, v in saved.items():
