@@ -683,6 +683,10 @@ def _group_alive(pgid: int) -> bool:
     return True
 
 
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _train_and_interrupt(data: Path, out: Path, delay: float = 2.0, extra: tuple[str, ...] = ()) -> tuple[int, str]:
     """Start ``gait train`` in its own process group and press "Ctrl-C" (SIGINT to the group).
 
@@ -693,9 +697,11 @@ def _train_and_interrupt(data: Path, out: Path, delay: float = 2.0, extra: tuple
     env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     err_file = out.parent.parent / "train.stderr"
     with err_file.open("wb") as err_fh:
+        # as a foreground job of a terminal: a suite started in the background (nohup, "&") passes
+        # SIGINT down as ignored, and Python then keeps ignoring it
         proc = subprocess.Popen([sys.executable, "-m", "gaitcli", "train", str(data), "-o", str(out), *extra],
                                 stdout=subprocess.DEVNULL, stderr=err_fh, env=env, cwd=str(REPO),
-                                start_new_session=True)
+                                start_new_session=True, preexec_fn=_default_sigint)
     pgid = proc.pid
     try:
         time.sleep(delay)
