@@ -11,8 +11,8 @@ from typing import Callable
 from gaitcli.assess import load_model, model_cycle_options, score_legs, scores_to_rows
 from gaitcli.dataset import resolve_inputs, sha256_file
 from gaitcli.errors import GaitUsageError
-from gaitcli.gaitcycle import CycleOptions, LegCycles, analyse_leg
-from gaitcli.ingest import load_legs
+from gaitcli.gaitcycle import CycleOptions, LegCycles
+from gaitcli.ingest import analyse_file
 from gaitcli.io.atomic import atomic_path
 from gaitcli.model import ReferenceModel, jsonable
 from gaitcli.samples import collect_samples
@@ -32,7 +32,7 @@ class DemoResult:
 def analyse_inputs(inputs: list[Path], side: str, options: CycleOptions) -> tuple[list, list[LegCycles]]:
     """Files -> (input files, analysed legs); any unreadable file is an error here."""
     files = resolve_inputs(inputs)
-    return files, [analyse_leg(item, leg, options) for item in files for leg in load_legs(item, side)]
+    return files, [lc for item in files for lc in analyse_file(item, side, options)]
 
 
 def run_demo(data: Path, out: Path, *, side: str = "left", progress: Callable[[str], None] = lambda m: None) -> DemoResult:
