@@ -336,6 +336,7 @@ def summarise_fig10(res: list[dict]) -> dict:
         rs = [r for r in res if r["case"] == case]
         d = {"n_folds": len(rs), "failed": rs[0]["failed"] if rs else 0,
              "rank": [r["step2"]["rank"] for r in rs], "dim": rs[0]["step2"]["dim"] if rs else 0,
+             "rank_free": [r["step2"].get("rank_free") for r in rs],
              "cond": float(np.median([r["step2"]["cond"] for r in rs])) if rs else float("nan")}
         for m in ("proposed", "linear", "rbf"):
             for k in ("upe", "cpe", "nmse"):
@@ -575,7 +576,8 @@ def build_summary(f10, apds, rob, kin, fig11, cfg) -> dict:
     for case, d in f10.items():
         s["fig10"][case] = {m: {k: d[(m, k)][0] for k in ("upe", "cpe", "nmse")} for m in ("proposed", "linear", "rbf")}
         s["fig10"][case].update({k + "_reproduced": d[k + "_reproduced"] for k in ("upe", "cpe", "nmse")})
-        s["fig10"][case]["rank"] = d["rank"]; s["fig10"][case]["dim"] = d["dim"]
+        s["fig10"][case].update(rank=d["rank"], rank_free=d["rank_free"], dim=d["dim"],
+                                upe_every_fold=d["upe_every_fold"], cpe_every_fold=d["cpe_every_fold"])
     for ref, a in apds.items():
         s["fig13"][ref] = {"n_seeds": a["n_seeds"], "all_separated": bool(all(a["separated"])),
                            "separated_per_seed": a["separated"], "min_margin": float(min(a["margin"])),
@@ -653,6 +655,14 @@ def print_summary(s: dict) -> None:
 
 
 # ----------------------------------------------------------------------------- document
+def span(values) -> str:
+    """``lo-hi`` of integers (``n`` when all equal, ``?`` when unknown)."""
+    v = [x for x in values if x is not None]
+    if not v:
+        return "?"
+    return f"{min(v)}-{max(v)}" if min(v) != max(v) else f"{v[0]}"
+
+
 def verdict(ok: bool, why: str) -> str:
     return "**reproduced**" if ok else f"**not reproduced**, because {why}"
 
@@ -716,12 +726,11 @@ def render(args, cfg, f10, apds, rob, kin, fig11, files, outp, s, wall) -> str:
             cells = [f"{fmt(d[(m, k)][0])} +- {fmt(d[(m, k)][1])}" for k in ("nmse", "upe", "cpe")]
             w(f"| ({case}) | {m} | " + " | ".join(cells) + " |")
     w("")
-    w("| case | Step-2 rank / dim (per fold) | verdict UPE | verdict nMSE | CPE proposed < baselines |")
+    w("| case | Step-2 rank / rank without constraints / weights (per fold) | verdict UPE | verdict nMSE | "
+      "CPE proposed < baselines |")
     w("|---|---|---|---|---|")
     for case, d in f10.items():
-        ranks = sorted(set(d["rank"]))
-        rk = f"{min(ranks)}-{max(ranks)}" if len(ranks) > 1 else f"{ranks[0]}"
-        w(f"| ({case}) {FIG10[case][0]} | {rk} / {d['dim']} | "
+        w(f"| ({case}) {FIG10[case][0]} | {span(d['rank'])} / {span(d['rank_free'])} / {d['dim']} | "
           + verdict(d["upe_reproduced"], "the proposed mean UPE is not below both baselines (see text)")
           + " | " + verdict(d["nmse_reproduced"], "the proposed mean nMSE is not below both baselines")
           + f" | {'yes' if d['cpe_reproduced'] else 'no'} (every fold: {'yes' if d['cpe_every_fold'] else 'no'}) |")
@@ -867,35 +876,35 @@ def render(args, cfg, f10, apds, rob, kin, fig11, files, outp, s, wall) -> str:
 # printed next to it support (the verdicts themselves are computed).
 def FIG10_TEXT(s):
     d = s["fig10"]
-    out = []
-    out.append("Reading the numbers:")
-    for case in d:
+    cases = list(d)
+    ok = [c for c in cases if d[c]["upe_reproduced"]]
+    out = ["Reading the numbers:"]
+    for case in cases:
         r = d[case]
-        ranks = r["rank"]
-        out.append(f"* ({case}) Step 2 reports rank {min(ranks)}-{max(ranks)} of {r['dim']} weights"
-                   f" ({'identifiable by the model' if min(ranks) >= 0.5 * r['dim'] else 'below half: not identifiable by the model'}).  "
-                   f"UPE proposed {fmt(r['proposed']['upe'])} vs linear {fmt(r['linear']['upe'])} / RBF {fmt(r['rbf']['upe'])}; "
-                   f"CPE {fmt(r['proposed']['cpe'])} vs {fmt(r['linear']['cpe'])} / {fmt(r['rbf']['cpe'])}.")
-    worse_lin = [c for c in d if d[c]["proposed"]["upe"] > d[c]["linear"]["upe"]]
-    cpe_ok = [c for c in d if d[c]["cpe_reproduced"]]
-    out.append("* UPE claim: not reproduced in " + ", ".join(f"({c})" for c in d if not d[c]["upe_reproduced"])
-               + (". The proposed UPE is above linear regression's in " + ", ".join(f"({c})" for c in worse_lin)
-                  if worse_lin else "") + ", with a large fold-to-fold SD.  The reason is identifiability "
-               "(Sec. 4.3.3), and the model says so itself: Step 2 reports a rank of "
-               f"{min(min(d[c]['rank']) for c in d)}-{max(max(d[c]['rank']) for c in d)} of its 100 weights "
-               "in every fold (`ReferenceModel.diagnostics()['step2']`, identifiable = False).  With the Table II "
-               "joint constraints each phase has ONE constraint and the three phases visit different regions of "
-               "the state space, so near any state only the component of pi in that phase's nullspace is "
-               "observed; the component along the constraint row is unconstrained by the data and is damped "
-               "toward 0 by the regulariser.  UPE compares the full pi, so it stays large.  The end-effector "
-               "case (c) rotates the constraint direction with the posture and slope, but the rank does not rise: "
-               "per region of state space there is still essentially one constraint.  The paper's condition "
-               "(several different constraints seen near the same state) is not met by this set-up.")
-    out.append("* CPE (the observable part of pi, with the true N): the proposed method is below both baselines "
-               "in " + (", ".join(f"({c})" for c in cpe_ok) if cpe_ok else "no case")
-               + (", not in " + ", ".join(f"({c})" for c in d if c not in cpe_ok) if len(cpe_ok) < len(d) else "")
-               + " (mean over folds; not in every fold).  The baselines model u (task plus nullspace motion), "
-               "not pi, so their UPE/CPE measure how far the average motion is from the policy.")
+        out.append(f"* ({case}) UPE proposed {fmt(r['proposed']['upe'])} vs linear {fmt(r['linear']['upe'])} / "
+                   f"RBF {fmt(r['rbf']['upe'])}; CPE {fmt(r['proposed']['cpe'])} vs {fmt(r['linear']['cpe'])} / "
+                   f"{fmt(r['rbf']['cpe'])}; below both baselines in every fold: UPE "
+                   f"{'yes' if r['upe_every_fold'] else 'no'}, CPE {'yes' if r['cpe_every_fold'] else 'no'}.")
+    ranks = [x for c in cases for x in d[c]["rank"]]
+    free = [x for c in cases for x in d[c]["rank_free"] if x is not None]
+    out.append(
+        "* UPE claim: " + ("reproduced in " + ", ".join(f"({c})" for c in ok) if ok else "not reproduced")
+        + ("; not reproduced in " + ", ".join(f"({c})" for c in cases if c not in ok) if ok and len(ok) < len(cases)
+           else "") + "." + ("  Where reproduced, the method recovers the full policy pi, not only its constrained "
+                             "part, although each phase has a single constraint: the three phases' constraint rows "
+                             "differ (and in (c) rotate with the posture and slope), and Step 2's smooth RBF model "
+                             "links neighbouring phases (a likely reading, not tested separately)." if ok else ""))
+    if free:
+        out.append(
+            f"* Step 2's rank is {min(ranks)}-{max(ranks)} of 100 weights, but that is not a lack of "
+            f"identifiability: the 50 normalised RBFs overlap so much that the same samples without any constraint "
+            f"would give a rank of {min(free)}-{max(free)} (`diagnostics()['step2']['rank_free']`); the "
+            "constraints leave "
+            f"{100 * min(r / f for c in cases for r, f in zip(d[c]['rank'], d[c]['rank_free']) if f):.0f}-"
+            f"{100 * max(r / f for c in cases for r, f in zip(d[c]['rank'], d[c]['rank_free']) if f):.0f} % of "
+            "that (one fixed constraint row everywhere would leave about 50 %).")
+    out.append("* The baselines model u (task plus nullspace motion), not pi, so their UPE/CPE measure how far the "
+               "average motion is from the policy.")
     out.append("* nMSE claim: reproduced, but the comparison favours the proposed method by construction: its "
                "prediction of u uses the TRUE task term A^+ b and projector N of each held-out frame and only "
                "the nullspace part N pi_hat is learnt, while the baselines predict all of u from x alone.")
@@ -910,26 +919,11 @@ def FIG11_TEXT(s):
         return ("The learnt policy stays close to the true trajectories (RMS deviation "
                 f"{f['proposed_rms_deg']:.1f} deg against a {f['true_range_deg']:.0f} deg range), the RBF network "
                 f"less so ({f['rbf_rms_deg']:.1f} deg).\n")
-    if f["proposed_late_range_deg"] < 0.1 * f["true_late_range_deg"]:
-        return ("The learnt policy does not follow the limit cycle: its trajectory settles to a fixed point "
-                f"(it moves less than {f['proposed_late_range_deg']:.1f} deg in the second half-second, the true "
-                f"one {f['true_late_range_deg']:.0f} deg; see the plot).  Its RMS deviation "
-                f"({f['proposed_rms_deg']:.1f} deg) is below the RBF network's ({f['rbf_rms_deg']:.1f} deg) only "
-                "because the RBF trajectory swings away to other postures.  A likely reason (not tested here): "
-                "Step 2 identifies only the components of pi that some phase's nullspace exposes (rank about 22 of "
-                "100, Sec. 1) and damps the rest to 0, which removes much of the rotation and leaves a "
-                "contracting field.  The paper's Fig. 11 integrates the constrained system (task term plus "
-                "N pi_hat), where that hidden component is projected away; that version was not run here "
-                "(time budget), so this substitute cannot confirm the paper's claim.\n")
-    return ("Neither learnt field reproduces the limit cycle when integrated on its own: both leave the region "
-            f"of the training states within the first second (RMS deviations {f['rbf_rms_deg']:.0f} and "
-            f"{f['proposed_rms_deg']:.0f} deg against a {f['true_range_deg']:.0f} deg range of the true motion).  "
-            "For the proposed policy this follows from Sec. 1: Step 2 identifies only the components of pi that "
-            "some phase's nullspace exposes (rank well below the number of weights), the rest is damped to 0 by "
-            "the regulariser, so x_dot = pi_hat(x) is not the true field away from the constrained directions.  "
-            "The paper's Fig. 11 integrates the constrained system (task term plus N pi_hat), where that hidden "
-            "component is projected away; that version was not run here (time budget), so this claim is neither "
-            "confirmed nor refuted by this substitute experiment.\n")
+    return ("The learnt field does not reproduce the limit cycle when integrated on its own (RMS deviation "
+            f"{f['proposed_rms_deg']:.1f} deg against a {f['true_range_deg']:.0f} deg range of the true motion; the "
+            f"RBF network {f['rbf_rms_deg']:.1f} deg).  The paper's Fig. 11 integrates the constrained system (task "
+            "term plus N pi_hat); that version was not run here, so this substitute neither confirms nor refutes "
+            "the paper's claim.\n")
 
 
 def FIG13_TEXT(s):
@@ -961,9 +955,8 @@ def FIG13_TEXT(s):
     out.append("* Median abnormal APD / true difference: " + ", ".join(near) + ".  The APD measures "
                "|u~_ns - N~ pi_ref|^2 with Step 1 and Eq. (10) estimated on the new subject; Step 1 on the "
                "sinusoidal walker need not isolate the true N pi_sin (part of the task motion can be absorbed) "
-               "and pi_ref is only partly identified (Step-2 rank), so the APD is a separating score whose scale "
-               "need not match the true constrained difference; where the ratio is far from 1 (table) treat the "
-               "APD's scale as arbitrary.")
+               "and Step 1 and pi_ref carry fitting error, so the APD's scale need not match the true constrained "
+               "difference; where the ratio is far from 1 (table) treat the APD's scale as approximate.")
     out.append("* The calibrated label (LOSO threshold, mean + 2 SD of log APD) also calls some normal test subjects "
                "abnormal (column 'labels'): the leave-one-subject-out APDs of five reference subjects give a "
                "wide, noisy threshold.")

@@ -120,7 +120,7 @@ def each_with_progress(task: Callable, args: list, label: str, backend) -> tuple
 
 def open_backend(jobs: int, scheduler: str | None):
     """The execution backend of ``--jobs`` / ``--scheduler`` (a context manager)."""
-    from gaitcli.parallel import Backend
+    from gaitcli.parallel import Backend, resolve_jobs
 
     return Backend(resolve_jobs(jobs), scheduler)
 
@@ -314,15 +314,6 @@ def simulate(
     err.print(f"gait: wrote {len(paths)} trials under {outdir}", markup=False)
 
 
-def resolve_jobs(jobs: int) -> int:
-    """``--jobs``: 0 means all cores."""
-    import os
-
-    if jobs < 0:
-        raise GaitUsageError(f"--jobs {jobs}; expected 0 (all cores) or a positive number")
-    return jobs or os.cpu_count() or 1
-
-
 def parse_rbf_range(text: str) -> tuple[int, ...]:
     """``"10:50"`` -> (10, 20, 30, 40, 50); ``"10:50:5"`` -> step 5; ``"20"`` -> (20,)."""
     try:
@@ -370,6 +361,7 @@ def train(
     from gaitcli.ingest import subject_partitions
     from gaitcli.learning import Step1Options
     from gaitcli.model import ReferenceModel
+    from gaitcli.parallel import resolve_jobs
 
     if rbf_step2 < 2 or cv_folds < 2:
         raise GaitUsageError("--rbf-step2 and --cv-folds must be at least 2")
@@ -409,12 +401,13 @@ def print_training_summary(model, out: Path, digest: str) -> None:
     s2 = diag["step2"]
     cal = model.calibration_
     err.print(
-        f"Step 2: rank {s2['rank']}/{s2['dim']}, condition {s2['cond']:.3g}, {s2['n_used']} samples "
+        f"Step 2: rank {s2['rank']}/{s2['dim']} (without constraints the features resolve {s2['rank_free']}), "
+        f"condition {s2['cond']:.3g}, {s2['n_used']} samples "
         f"({s2['n_dropped']} dropped); healthy APD threshold {cal.threshold:.3g} (exp(mean + "
         f"{cal.z_threshold:g} SD) of log leave-one-subject-out APDs)",
         markup=False,
     )
-    if not s2["identifiable"]:
+    if s2["identifiable"] is False:
         err.print(
             "gait: warning: the pooled constraints vary too little to identify the policy everywhere "
             "(paper Sec. 4.3.3); APD compares constrained policies and stays usable, UPE would not",

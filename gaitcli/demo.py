@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -15,6 +14,7 @@ from gaitcli.gaitcycle import CycleOptions, LegCycles
 from gaitcli.ingest import analyse_file
 from gaitcli.io.atomic import atomic_path
 from gaitcli.model import ReferenceModel, jsonable
+from gaitcli.parallel import resolve_jobs
 from gaitcli.samples import collect_samples
 from gaitcli.scoring import SubjectScore
 
@@ -46,7 +46,7 @@ def run_demo(data: Path, out: Path, *, side: str = "left", progress: Callable[[s
     if not reference.is_dir() or not test.is_dir():
         raise GaitUsageError("expected sample data with reference/ and test/ folders", file=str(data))
     out.mkdir(parents=True, exist_ok=True)
-    model = ReferenceModel(side=side, n_jobs=os.cpu_count() or 1)
+    model = ReferenceModel(side=side, n_jobs=resolve_jobs(0))
     options = model_cycle_options(model)
     files, legs = analyse_inputs([reference], side, options)
     progress(f"training on {len(files)} files of {len({f.subject for f in files})} healthy subjects")

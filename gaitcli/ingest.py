@@ -112,17 +112,9 @@ def write_csv_rows(chunks: list[str], columns, out: str | None) -> None:
 
     The bytes equal :func:`gaitcli.io.tables.write_table` of the concatenated tables.
     """
-    import sys
+    from gaitcli.io.tables import write_text
 
-    from gaitcli.io.atomic import atomic_path
-
-    text = ",".join(columns) + "\n" + "".join(chunks)
-    if out is None or out == "-":
-        sys.stdout.write(text)
-        sys.stdout.flush()
-        return
-    with atomic_path(out) as tmp:
-        tmp.write_text(text)
+    write_text(",".join(columns) + "\n" + "".join(chunks), out)
 
 
 def analyse_file(item: InputFile, side: str, options: "CycleOptions") -> "list[LegCycles]":

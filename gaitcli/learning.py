@@ -54,6 +54,11 @@ class Step1Options:
         learnt ``u_ns`` is then evaluated at every sample.
     seed : int, default=0
         k-means and fold seed.
+    projected_start : bool, default=True
+        Also start the final fit from the regression of ``u`` with its
+        dominant direction projected out (Notes of
+        :func:`fit_nullspace_component`); False gives the paper's single start
+        (``benchmarks/step1_starts.py`` compares the two).
     """
 
     n_rbf: tuple[int, ...] = (10, 20, 30, 40, 50)
@@ -62,6 +67,7 @@ class Step1Options:
     max_nfev: int = 400
     max_samples: int = 1500
     seed: int = 0
+    projected_start: bool = True
 
 
 @dataclass(frozen=True, eq=False)
@@ -104,6 +110,20 @@ class NullspaceComponent:
         return self.basis(X) @ self.W.T
 
 
+def _extra_starts(
+    Phi: np.ndarray, X: np.ndarray, U: np.ndarray,
+    prior: Callable[[np.ndarray], np.ndarray] | None, projected: bool,
+) -> list[np.ndarray]:
+    """Starts 2 and 3 of :func:`fit_nullspace_component` (see its Notes)."""
+    starts = []
+    if projected and U.shape[1] >= 2:
+        e = np.linalg.eigh(U.T @ U)[1][:, -1]
+        starts.append(ridge_regression(Phi, U - np.outer(U @ e, e)))
+    if prior is not None:
+        starts.append(ridge_regression(Phi, prior(X)))
+    return starts
+
+
 def fit_nullspace_component(
     X: np.ndarray, U: np.ndarray, cycles: np.ndarray, options: Step1Options = Step1Options(),
     prior: Callable[[np.ndarray], np.ndarray] | None = None,
@@ -123,9 +143,25 @@ def fit_nullspace_component(
     options : Step1Options
     prior : callable, optional
         A policy guess (states to actions), e.g. the reference policy when
-        scoring a new subject.  Eq. (5) is not convex: the final fit is also
-        started from the regression of ``prior(X)`` on the basis, and the start
-        reaching the lower Eq. (5) cost wins (:func:`gaitcli.nullspace.fit_step1`).
+        scoring a new subject; adds the start ``prior(X)`` below.
+
+    Notes
+    -----
+    Eq. (5) is not convex, and the direct-regression start (Sec. 4.2.1) sits
+    next to a local minimum with ``v`` close to the whole of ``u`` whenever the
+    task-space part ``A^+ b`` dominates ``u``.  The final fit is therefore run
+    from up to three starts and the one reaching the lowest Eq. (5) cost wins
+    (:func:`gaitcli.nullspace.fit_step1`):
+
+    1. regression of ``u`` on the basis (the paper's start);
+    2. regression of ``u`` with its dominant direction ``e`` (top eigenvector
+       of ``sum_n u_n u_n^T``) projected out, ``u - (u . e) e``: when ``A^+ b``
+       dominates, ``e`` approximates the constraint row and this is a guess of
+       ``N u = u_ns`` for a state-independent constraint (``d >= 2`` and
+       ``options.projected_start`` only);
+    3. regression of ``prior(X)``, when a prior is given.
+
+    Only the cost decides between them; no start needs the true constraint.
     """
     n_all = X.shape[0]
     n_cycles = int(np.unique(cycles).size)
@@ -152,8 +188,7 @@ def fit_nullspace_component(
         best = candidates[0] if candidates else min(fitting)
     basis = fit_basis(X, best, seed=options.seed)
     Phi = basis(X)
-    extra = () if prior is None else (ridge_regression(Phi, prior(X)),)
-    res = fit_step1(Phi, U, extra_starts=extra, **fit_kw)
+    res = fit_step1(Phi, U, extra_starts=_extra_starts(Phi, X, U, prior, options.projected_start), **fit_kw)
     V = Phi @ res.W.T
     u2 = float(np.mean(np.einsum("nd,nd->n", U, U)))
     v2 = float(np.mean(np.einsum("nd,nd->n", V, V)))
@@ -248,7 +283,9 @@ class NullspacePolicy:
     group_normal_ : dict of int to (G, h, n_used)
         Each group's share (kept so a subject's share can be removed for
         leave-one-subject-out calibration, :meth:`without`).
-    rank_ : int
+    rank_, rank_free_ : int
+        Step-2 rank and the rank without constraints
+        (:class:`gaitcli.nullspace.Step2Result`).
     cond_ : float
     n_used_, n_dropped_ : int
     sigma2_ : float
@@ -301,7 +338,7 @@ class NullspacePolicy:
 
     def _solve(self, G: np.ndarray, h: np.ndarray) -> None:
         res = solve_step2(G, h, d=self.d_, rel_reg=self.rel_reg)
-        self.W_, self.rank_, self.cond_ = res.W, res.rank, res.cond
+        self.W_, self.rank_, self.rank_free_, self.cond_ = res.W, res.rank, res.rank_free, res.cond
 
     def without(self, group: int) -> "NullspacePolicy":
         """The policy re-solved without one group's share of the normal equations.

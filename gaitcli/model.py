@@ -37,6 +37,10 @@ from gaitcli.scoring import Calibration, approximate_policy_difference, fit_phas
 from gaitcli.threads import single_threaded_blas
 
 SCHEMA_VERSION = 1
+#: Step 2 counts as identified when its rank reaches this fraction of the rank the same features
+#: would have without constraints (``rank_free``): 1 when the constraints vary enough, about 0.5 when
+#: every sample shows the same single constraint row of the two DOFs (Sec. 4.3.3).
+IDENTIFIABLE_FRACTION = 0.75
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 
 
@@ -263,9 +267,9 @@ class ReferenceModel:
         return {
             "subsets": subsets,
             "step2": {
-                "rank": p.rank_, "dim": int(p.W_.size), "cond": p.cond_, "n_used": p.n_used_,
-                "n_dropped": p.n_dropped_, "rel_reg": p.rel_reg, "v_min": p.v_min_,
-                "identifiable": bool(p.rank_ >= 0.5 * p.W_.size),
+                "rank": p.rank_, "rank_free": p.rank_free_, "dim": int(p.W_.size), "cond": p.cond_,
+                "n_used": p.n_used_, "n_dropped": p.n_dropped_, "rel_reg": p.rel_reg, "v_min": p.v_min_,
+                "identifiable": None if p.rank_free_ is None else bool(p.rank_ >= IDENTIFIABLE_FRACTION * p.rank_free_),
             },
         }
 
@@ -394,7 +398,7 @@ class ReferenceModel:
         policy.W_ = arrays["pi_W"]
         policy.d_ = meta["dofs"]
         step2 = meta["diagnostics"]["step2"]
-        policy.rank_, policy.cond_ = step2["rank"], step2["cond"]
+        policy.rank_, policy.rank_free_, policy.cond_ = step2["rank"], step2.get("rank_free"), step2["cond"]
         policy.n_used_, policy.n_dropped_, policy.v_min_ = step2["n_used"], step2["n_dropped"], step2["v_min"]
         policy.sigma2_ = meta["sigma2_ref"]
         model.policy_ = policy

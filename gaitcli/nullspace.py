@@ -19,6 +19,7 @@ Nothing here reads files or prints.
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
+import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
@@ -595,6 +596,16 @@ class Step2Result:
     rank : int
         Eigenvalues of G above the regulariser ``lam`` (directions the data,
         not the regulariser, determine).
+    rank_free : int
+        The rank the same samples and features would give if every direction
+        of ``pi`` were observed at every sample (no constraint): ``d`` times
+        the eigenvalues of ``Phi^T Phi / d`` above ``lam``, with ``Phi^T Phi``
+        the sum of G's diagonal blocks.  Heavily overlapping normalised RBFs
+        resolve far fewer than ``d*M`` directions even then, so
+        ``rank / rank_free`` (not ``rank / (d*M)``) is the fraction of the
+        resolvable policy that the pooled constraints identify (Sec. 4.3.3):
+        1 when they vary enough, about ``(d - p) / d`` when every sample
+        shows the same ``p`` constraint rows.
     cond : float
         Condition number ``eig_max / eig_min`` of G (inf if G is singular).
     eigenvalues : ndarray, shape (d*M,)
@@ -611,6 +622,7 @@ class Step2Result:
 
     W: np.ndarray
     rank: int
+    rank_free: int
     cond: float
     eigenvalues: np.ndarray
     lam: float
@@ -659,9 +671,12 @@ def solve_step2(
     w = Q @ ((Q.T @ h) / (e + lam))  # (G + lam I)^{-1} h
     e_desc = e[::-1].copy()
     cond = float(e_desc[0] / e_desc[-1]) if e_desc[-1] > 0 else float("inf")
+    m = dim // d
+    PP = sum(G[j * m:(j + 1) * m, j * m:(j + 1) * m] for j in range(d))  # sum_n |r_n|^2 beta_n beta_n^T
     return Step2Result(
-        W=w.reshape(d, dim // d),
+        W=w.reshape(d, m),
         rank=int(np.count_nonzero(e > lam)),
+        rank_free=d * int(np.count_nonzero(np.linalg.eigvalsh(0.5 * (PP + PP.T)) / d > lam)),
         cond=cond,
         eigenvalues=e_desc,
         lam=lam,
@@ -700,16 +715,7 @@ def fit_step2(
         v_min = _default_v_min(V)
     G, h, n_used, _ = step2_normal_equations(Phi, V, v_min)
     res = solve_step2(G, h, d=V.shape[1], rel_reg=rel_reg)
-    return Step2Result(
-        W=res.W,
-        rank=res.rank,
-        cond=res.cond,
-        eigenvalues=res.eigenvalues,
-        lam=res.lam,
-        rel_reg=res.rel_reg,
-        n_used=n_used,
-        n_dropped=V.shape[0] - n_used,
-    )
+    return dataclasses.replace(res, n_used=n_used, n_dropped=V.shape[0] - n_used)
 
 
 # ---------------------------------------------------------------------------

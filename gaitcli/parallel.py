@@ -32,6 +32,19 @@ _BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS
 Progress = Callable[[int, int, str], None]
 
 
+def resolve_jobs(jobs: int) -> int:
+    """Worker processes for ``--jobs``: 0 means all cores.
+
+    Raises
+    ------
+    GaitUsageError
+        For a negative count.
+    """
+    if jobs < 0:
+        raise GaitUsageError(f"--jobs {jobs}; expected 0 (all cores) or a positive number")
+    return jobs or os.cpu_count() or 1
+
+
 def _run_task(fn: Callable, item):
     """One task, with single-threaded BLAS (bitwise-reproducible reductions)."""
     with single_threaded_blas():

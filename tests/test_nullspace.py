@@ -223,6 +223,22 @@ def test_step2_recovers_policy_from_true_u_ns():
     assert res.lam == pytest.approx(res.rel_reg * np.trace(G) / 50, rel=1e-12)
 
 
+def test_step2_rank_free_tells_varying_from_fixed_constraints():
+    """rank_free (closed form: d x eigenvalues of Phi^T Phi / d above lam) is the same for both data
+    sets; with constraints of varied angle the Step-2 rank reaches it, with one fixed constraint
+    row every feature direction is seen along one of the two DOFs only: about half of it."""
+    X, P, Ns, Uns = _step2_data()
+    Phi = fit_basis(X, 25, seed=0)(X)
+    varied = fit_step2(Phi, Uns)
+    a = np.array([0.6, 0.8])
+    fixed = fit_step2(Phi, P - np.outer(P @ a, a))  # N pi with the same row a at every sample
+    lam = varied.lam
+    expected = 2 * int(np.sum(np.linalg.eigvalsh(Phi.T @ Phi) / 2 > lam))
+    assert varied.rank_free == expected and fixed.rank_free == expected > 10
+    assert varied.rank >= 0.9 * varied.rank_free
+    assert fixed.rank_free / 2 <= fixed.rank <= fixed.rank_free / 2 + 3
+
+
 def test_step2_closed_form_equals_iterative_eq7():
     X, P, Ns, Uns = _step2_data(n=600)
     basis = fit_basis(X, 15, seed=1)
@@ -402,3 +418,35 @@ def test_step1_extra_start_escapes_the_task_dominated_local_minimum():
     # the regression start given again ties with itself: the first start is kept
     again = fit_step1(Phi, U, max_nfev=100, extra_starts=[ridge_regression(Phi, U)])
     assert again.start == 0 and np.array_equal(again.W, alone.W)
+
+
+def test_step1_projected_start_needs_no_reference():
+    """Simulated phase 2 (the task part is 99.8 % of |u|^2), no prior: the regression start stops
+    (step below xtol, not the budget) at a v far from the true u_ns; the start with u's dominant
+    direction projected out (Notes of fit_nullspace_component) is kept and recovers u_ns."""
+    from gaitcli import simulate as sm
+    from gaitcli.learning import Step1Options, fit_nullspace_component
+
+    X, U, C, UNS = [], [], [], []
+    for j, cadence in enumerate(sm.CADENCES_SPM):
+        leg = sm.simulate_trial("S2", cadence, n_cycles=6, seed=1010 + j).left
+        m = (leg.cycle >= 0) & (leg.phase == 2)
+        X.append(leg.x[m])
+        U.append(leg.u[m])
+        C.append(leg.cycle[m] + 100 * j)
+        UNS.append(leg.u_ns[m])
+    X, U, C, UNS = (np.concatenate(a) for a in (X, U, C, UNS))
+    options = Step1Options(n_rbf=(20,))
+    comp = fit_nullspace_component(X, U, C, options)
+    Phi = comp.basis(X)
+    alone = fit_step1(Phi, U, max_nfev=options.max_nfev)
+
+    def nmse_true(V):
+        return float(np.sum((V - UNS) ** 2) / np.sum((UNS - UNS.mean(0)) ** 2))
+
+    def cost(W):
+        return float(np.sum(step1_residuals(W.ravel(), Phi, U) ** 2))
+
+    assert alone.status == 3 and nmse_true(Phi @ alone.W.T) > 1
+    assert nmse_true(comp.predict(X)) < 0.02
+    assert cost(comp.W) < 0.1 * cost(alone.W)

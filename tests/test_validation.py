@@ -1,10 +1,11 @@
 """Quick version of ``benchmarks/validate.py`` (2 seeds, fewer cycles and folds; < 2 min on 2 cores).
 
-Asserts only the inequalities that hold in the full run (docs/validation.md).  Not asserted, because
-the full run shows they do not hold: proposed UPE below the baselines (Fig. 10, identifiability),
-every normal APD below every abnormal APD for the LIMIT-CYCLE reference (overlap in some seeds),
-separation at every single speed (Fig. 17, slow/average overlap), APD close to the true difference
-for the linear reference.
+Asserts only the inequalities that hold in the full run (docs/validation.md).  Not asserted here:
+the factor-2 spread of the normal APD across speeds (Fig. 17; 1.1x over the full run's 10 seeds, but
+single seeds vary up to 10x, normal APDs being 10-100x below the abnormal ones, so 2 seeds cannot
+check it), a monotonic growth of the RBF difference with speed (slow and average are equal within a
+few percent in the full run; fast is 3-4x higher, which is asserted), and the Fig. 11 trajectory
+criterion (reproduced with the full sizes only).
 """
 
 import sys
@@ -39,10 +40,9 @@ def test_normal_below_abnormal_every_seed_linear_reference(summary):
     assert all(d["separated_per_seed"]), d
 
 
-def test_limit_cycle_reference_medians_ordered(summary):
-    # every-seed separation does not hold for this reference in the full run; the medians do
+def test_normal_below_abnormal_every_seed_limit_cycle_reference(summary):
     d = summary["fig13"]["limit-cycle"]
-    assert d["median_normal_apd"] < d["median_abnormal_apd"]
+    assert all(d["separated_per_seed"]), d
     assert d["ratio_apd"] > d["ratio_linear"] and d["ratio_apd"] > d["ratio_rbf"]
 
 
@@ -51,15 +51,16 @@ def test_apd_gap_wider_than_templates_linear_reference(summary):
     assert d["ratio_apd"] > d["ratio_linear"] and d["ratio_apd"] > d["ratio_rbf"]
 
 
-def test_normal_apd_consistent_across_speeds(summary):
+def test_speeds_separated_and_rbf_difference_higher_when_fast(summary):
     f = summary["fig17"]
-    assert f["ratio_normal_apd"] <= 2.0, f["median_normal_apd"]
-    assert f["rbf_grows"], f["median_normal_rbf"]
+    assert all(f["separated_by_speed"].values()), f
+    rbf = f["median_normal_rbf"]
+    assert rbf["fast"] > 2 * rbf["slow"], rbf
 
 
 @pytest.mark.parametrize("case", ["a", "b", "c"])
-def test_proposed_nmse_below_baselines(summary, case):
-    # the only Fig. 10 criterion reproduced in every case (proposed uses the true task term, see doc)
+def test_proposed_upe_and_nmse_below_baselines(summary, case):
+    # nMSE favours the proposed method by construction (it uses the true task term, see the doc)
     d = summary["fig10"][case]
-    assert d["proposed"]["nmse"] < min(d["linear"]["nmse"], d["rbf"]["nmse"]), d
-    # UPE: not reproduced in the full run (Step-2 rank ~22/100), so not asserted
+    for measure in ("upe", "nmse"):
+        assert d["proposed"][measure] < min(d["linear"][measure], d["rbf"][measure]), (measure, d)

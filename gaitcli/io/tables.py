@@ -44,20 +44,27 @@ def table_format(out: str | None) -> str:
     return fmt
 
 
+def write_text(text: str, out: str | None) -> None:
+    """Write ``text`` to ``out`` (atomically) or to stdout when ``out`` is None or ``-``."""
+    if out is None or out == "-":
+        sys.stdout.write(text)
+        sys.stdout.flush()
+        return
+    with atomic_path(out) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+
+
 def write_table(df: "pd.DataFrame", out: str | None) -> None:
     """Write ``df`` to ``out`` (atomically) or as CSV to stdout when ``out`` is None or ``-``.
 
     Missing values are blank in CSV and ``null`` in JSON lines.
     """
     fmt = table_format(out)
-    if out is None or out == "-":
-        df.to_csv(sys.stdout, index=False, lineterminator="\n")
-        sys.stdout.flush()
+    if fmt == "csv":
+        write_text(df.to_csv(index=False, lineterminator="\n"), out)
         return
     with atomic_path(out) as tmp:
-        if fmt == "csv":
-            df.to_csv(tmp, index=False, lineterminator="\n")
-        elif fmt == "jsonl":
+        if fmt == "jsonl":
             df.to_json(tmp, orient="records", lines=True, double_precision=10)
         else:
             df.to_parquet(tmp, index=False)
