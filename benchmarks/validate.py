@@ -68,7 +68,7 @@ def config(quick: bool) -> dict:
         return dict(
             step1=dict(n_rbf=(30,), max_samples=600),
             fig10_cycles=5, fig10_folds=3,
-            fig13_cycles=4, n_boot=20,
+            fig13_cycles=8, n_boot=20,
             rob_seeds=0, noise_deg=(), cycles=(), kin_seeds=0,
         )
     return dict(

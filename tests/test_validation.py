@@ -1,11 +1,11 @@
 """Quick version of ``benchmarks/validate.py`` (2 seeds, fewer cycles and folds; < 2 min on 2 cores).
 
 Asserts only the inequalities that hold in the full run (docs/validation.md).  Not asserted here:
-the factor-2 spread of the normal APD across speeds (Fig. 17; 1.1x over the full run's 10 seeds, but
-single seeds vary up to 10x, normal APDs being 10-100x below the abnormal ones, so 2 seeds cannot
-check it), a monotonic growth of the RBF difference with speed (slow and average are equal within a
-few percent in the full run; fast is 3-4x higher, which is asserted), and the Fig. 11 trajectory
-criterion (reproduced with the full sizes only).
+a monotonic growth of the RBF difference with speed (slow and average are equal within a few
+percent in the full run; fast is 3-4x higher, which is asserted) and the Fig. 11 trajectory
+criterion (reproduced with the full sizes only).  The quick run keeps the full run's 8 cycles per
+cadence for the test subjects: with 4, the per-speed normal APDs of 2 seeds (0.002-0.004) spread
+2.4x; with 8 they spread 1.4x and 1.1x for base seeds 0 and 2 (10 seeds, full sizes: 1.1x).
 """
 
 import sys
@@ -51,8 +51,9 @@ def test_apd_gap_wider_than_templates_linear_reference(summary):
     assert d["ratio_apd"] > d["ratio_linear"] and d["ratio_apd"] > d["ratio_rbf"]
 
 
-def test_speeds_separated_and_rbf_difference_higher_when_fast(summary):
+def test_normal_apd_consistent_across_speeds_and_rbf_higher_when_fast(summary):
     f = summary["fig17"]
+    assert f["ratio_normal_apd"] <= 2.0, f["median_normal_apd"]
     assert all(f["separated_by_speed"].values()), f
     rbf = f["median_normal_rbf"]
     assert rbf["fast"] > 2 * rbf["slow"], rbf
