@@ -887,6 +887,7 @@ def FIG10_TEXT(s):
                    f"{'yes' if r['upe_every_fold'] else 'no'}, CPE {'yes' if r['cpe_every_fold'] else 'no'}.")
     ranks = [x for c in cases for x in d[c]["rank"]]
     free = [x for c in cases for x in d[c]["rank_free"] if x is not None]
+    share = [r / f for c in cases for r, f in zip(d[c]["rank"], d[c]["rank_free"]) if f]
     out.append(
         "* UPE claim: " + ("reproduced in " + ", ".join(f"({c})" for c in ok) if ok else "not reproduced")
         + ("; not reproduced in " + ", ".join(f"({c})" for c in cases if c not in ok) if ok and len(ok) < len(cases)
@@ -900,8 +901,7 @@ def FIG10_TEXT(s):
             f"identifiability: the 50 normalised RBFs overlap so much that the same samples without any constraint "
             f"would give a rank of {min(free)}-{max(free)} (`diagnostics()['step2']['rank_free']`); the "
             "constraints leave "
-            f"{100 * min(r / f for c in cases for r, f in zip(d[c]['rank'], d[c]['rank_free']) if f):.0f}-"
-            f"{100 * max(r / f for c in cases for r, f in zip(d[c]['rank'], d[c]['rank_free']) if f):.0f} % of "
+            f"{100 * min(share):.0f}-{100 * max(share):.0f} % of "
             "that (one fixed constraint row everywhere would leave about 50 %).")
     out.append("* The baselines model u (task plus nullspace motion), not pi, so their UPE/CPE measure how far the "
                "average motion is from the policy.")

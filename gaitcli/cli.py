@@ -477,27 +477,19 @@ def score(
 
 def emit_scores(rows: list[dict], fmt: str, out: str | None) -> None:
     """JSON lines or CSV to stdout or to a file (atomically)."""
-    import json
-
-    from gaitcli.io.atomic import atomic_path
-
+    from gaitcli.io.tables import json_lines, write_text
     from gaitcli.model import jsonable
 
     rows = jsonable(rows)
     if fmt == "json":
-        text = "".join(json.dumps(r, allow_nan=False) + "\n" for r in rows)
+        text = json_lines(rows)
     else:
         import pandas as pd
 
         flat = [{k: (";".join(map(str, v)) if isinstance(v, list) else v) for k, v in r.items() if k != "baselines"}
                 | {f"baseline_{k}": v for k, v in r["baselines"].items()} for r in rows]
         text = pd.DataFrame(flat).to_csv(index=False, lineterminator="\n")
-    if out is None or out == "-":
-        sys.stdout.write(text)
-        sys.stdout.flush()
-    else:
-        with atomic_path(out) as tmp:
-            tmp.write_text(text)
+    write_text(text, out)
 
 
 def print_score_table(results) -> None:

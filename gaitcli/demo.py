@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -12,7 +11,7 @@ from gaitcli.dataset import resolve_inputs, sha256_file
 from gaitcli.errors import GaitUsageError
 from gaitcli.gaitcycle import CycleOptions, LegCycles
 from gaitcli.ingest import analyse_file
-from gaitcli.io.atomic import atomic_path
+from gaitcli.io.tables import json_lines, write_text
 from gaitcli.model import ReferenceModel, jsonable
 from gaitcli.parallel import resolve_jobs
 from gaitcli.samples import collect_samples
@@ -58,9 +57,8 @@ def run_demo(data: Path, out: Path, *, side: str = "left", progress: Callable[[s
     progress(f"scoring {len({lc.item.subject for lc in test_legs})} test subjects")
     scores = score_legs(model, test_legs)
     scores_path = out / "scores.jsonl"
-    with atomic_path(scores_path) as tmp:
-        rows = jsonable(scores_to_rows(scores, model_sha256=digest))
-        tmp.write_text("".join(json.dumps(r, allow_nan=False) + "\n" for r in rows))
+    rows = jsonable(scores_to_rows(scores, model_sha256=digest))
+    write_text(json_lines(rows), str(scores_path))
     from gaitcli.report import write_report
 
     report = write_report(rows, load_model(model_path), model_path=model_path, out=out / "report.html")

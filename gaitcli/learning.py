@@ -21,6 +21,7 @@ import numpy as np
 from gaitcli.nullspace import (
     fit_step1,
     ridge_regression,
+    ridge_solve,
     select_n_rbf,
     solve_step2,
     step2_normal_equations,
@@ -249,13 +250,6 @@ def step2_share(basis: RBFBasis, X: np.ndarray, V: np.ndarray, U: np.ndarray, v_
     return Step2Share(G, h, n_used, Z.T @ Z, Z.T @ U, Phi.T @ Phi, Phi.T @ U)
 
 
-def _ridge_solve(G: np.ndarray, H: np.ndarray, ridge: float) -> np.ndarray:
-    """``((G + ridge I)^{-1} H)^T`` in C order, as :func:`gaitcli.nullspace.ridge_regression` from summed normal equations."""
-    import scipy.linalg
-
-    return np.ascontiguousarray(scipy.linalg.solve(G + ridge * np.eye(G.shape[0]), H, assume_a="pos").T)
-
-
 @dataclass
 class NullspacePolicy:
     """The shared nullspace policy ``pi(x) = W beta(x)`` of Eq. (7).
@@ -376,7 +370,7 @@ class LinearTemplate:
 
     def fit_normal_equations(self, ZZ: np.ndarray, ZU: np.ndarray) -> "LinearTemplate":
         """Ridge solution from summed ``Z^T Z`` and ``Z^T U`` (:class:`Step2Share`)."""
-        self.B_ = _ridge_solve(ZZ, ZU, self.ridge)
+        self.B_ = ridge_solve(ZZ, ZU, self.ridge)
         return self
 
     def predict(self, X: np.ndarray) -> np.ndarray:
@@ -394,7 +388,7 @@ class RBFTemplate:
     def fit_normal_equations(self, basis: RBFBasis, PP: np.ndarray, PU: np.ndarray) -> "RBFTemplate":
         """Ridge solution on ``basis`` from summed ``Phi^T Phi`` and ``Phi^T U`` (:class:`Step2Share`)."""
         self.basis_ = basis
-        self.W_ = _ridge_solve(PP, PU, self.ridge)
+        self.W_ = ridge_solve(PP, PU, self.ridge)
         return self
 
     def predict(self, X: np.ndarray) -> np.ndarray:

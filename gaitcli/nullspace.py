@@ -43,6 +43,7 @@ __all__ = [
     "projection_error",
     "projector_from_rows",
     "ridge_regression",
+    "ridge_solve",
     "select_n_rbf",
     "solve_step2",
     "step1_jacobian",
@@ -112,9 +113,18 @@ def ridge_regression(Phi: np.ndarray, Y: np.ndarray, ridge: float = 1e-8) -> np.
     Phi = _as_2d(Phi, "Phi")
     Y = _as_2d(Y, "Y")
     _check_rows(Phi, Y, "Phi, Y")
-    G = Phi.T @ Phi + ridge * np.eye(Phi.shape[1])
+    return ridge_solve(Phi.T @ Phi, Phi.T @ Y, ridge)
+
+
+def ridge_solve(G: np.ndarray, H: np.ndarray, ridge: float) -> np.ndarray:
+    """``((G + ridge I)^{-1} H)^T``: :func:`ridge_regression` from ``G = Phi^T Phi``, ``H = Phi^T Y``.
+
+    The normal equations may be summed over partitions of the samples first
+    (the baselines' map-reduce in :mod:`gaitcli.learning`).
+    """
+    G = G + ridge * np.eye(G.shape[0])
     # C order, so predictions ``Phi @ W.T`` take the same BLAS path as after a save/load
-    return np.ascontiguousarray(scipy.linalg.solve(G, Phi.T @ Y, assume_a="pos").T)
+    return np.ascontiguousarray(scipy.linalg.solve(G, H, assume_a="pos").T)
 
 
 # ---------------------------------------------------------------------------
@@ -298,7 +308,7 @@ def fit_step1(
     kw = {"v_min": v_min}
     shape = (U.shape[1], Phi.shape[1])
     starts = [w0] + [np.asarray(w, float).reshape(shape).ravel() for w in extra_starts]
-    best = None
+    best = None  # (cost, start index, solution)
     for j, start in enumerate(starts):
         if method == "lm" and jac == "analytic":
             sol = levenberg_marquardt(
@@ -319,22 +329,23 @@ def fit_step1(
                 args=(Phi, U),
                 kwargs=kw,
             )
-        V, vnorm, _, r = _step1_parts(sol.x, Phi, U, v_min)
-        cost = float(r @ r)
-        if best is None or cost < best.cost:
-            best = Step1Result(
-                W=sol.x.reshape(shape),
-                cost_start=float(r0 @ r0),
-                cost=cost,
-                n_small=int(np.count_nonzero(vnorm < v_min)),
-                v_min=float(v_min),
-                nfev=int(sol.nfev),
-                status=int(sol.status),
-                message=str(sol.message),
-                npe=projection_error(V, U),
-                start=j,
-            )
-    return best
+        r = step1_residuals(sol.x, Phi, U, v_min=v_min)
+        if best is None or float(r @ r) < best[0]:
+            best = (float(r @ r), j, sol)
+    cost, j, sol = best
+    V, vnorm, _, _ = _step1_parts(sol.x, Phi, U, v_min)
+    return Step1Result(
+        W=sol.x.reshape(shape),
+        cost_start=float(r0 @ r0),
+        cost=cost,
+        n_small=int(np.count_nonzero(vnorm < v_min)),
+        v_min=float(v_min),
+        nfev=int(sol.nfev),
+        status=int(sol.status),
+        message=str(sol.message),
+        npe=projection_error(V, U),
+        start=j,
+    )
 
 
 @dataclass(frozen=True)

@@ -54,6 +54,13 @@ def write_text(text: str, out: str | None) -> None:
         tmp.write_text(text, encoding="utf-8")
 
 
+def json_lines(rows) -> str:
+    """One JSON object per line (strict JSON: a NaN or infinity is an error, not ``NaN``)."""
+    import json
+
+    return "".join(json.dumps(r, allow_nan=False) + "\n" for r in rows)
+
+
 def write_table(df: "pd.DataFrame", out: str | None) -> None:
     """Write ``df`` to ``out`` (atomically) or as CSV to stdout when ``out`` is None or ``-``.
 
