@@ -42,18 +42,33 @@ class TableIIPhases:
 
     Parameters
     ----------
-    cutoff_hz : float, default=12.0
+    cutoff_hz : float, default=8.0
         Zero-phase low-pass applied to the joint angles before the foot position
-        ``r1`` of the phase-1 end is computed (0 = off).  Near the end of stance
-        the foot moves back only a few mm per frame, so unfiltered angle noise of
-        0.5 deg moves that boundary by several frames (simulated, 0.5 deg noise:
-        71 % within 2 frames unfiltered, 94 % at 12 Hz; lower cut-offs blunt the
-        corner of r1 at heel strike and shift the boundary even without noise).  The knee maximum of the
-        phase-2 end is taken on the unfiltered angle: it is a sharp turn, which
-        filtering would blunt.
+        ``r1`` of the phase-1 end crossing is computed (0 = off).  Near the end of
+        stance the foot moves back only 3-5 mm per frame at 120 Hz, so unfiltered
+        angle noise of 0.5 deg (7-9 mm of ``r1``) would move that boundary by
+        several frames.
+    heel_strike_window_s : float, default=0.125
+        Half-width of the window around the heel strike from which ``r1^0`` is
+        estimated: a straight line on each side of the heel strike, continuous
+        at it, fitted to the unfiltered ``r1``.  The heel strike is a corner of
+        ``r1`` (the velocity changes there), which a low-pass filter would round
+        off, and a single frame carries the full angle noise.
+
+    Notes
+    -----
+    On simulated trials (S1/S4/S7 x 93/119/140 spm, 8 cycles, seeds 4-13, true
+    heel strikes) the share of phase-1 ends within 2 frames of the truth is
+    100 % without noise and 97 % with 0.5 deg white noise on the angles (the
+    previous rule, 12 Hz and ``r1^0`` from the filtered heel-strike frame: 89 %).
+    With the exact ``r1^0`` the crossing alone gives 99 % at 0.5 deg, so the
+    Table II rule itself, a threshold on a slowly moving foot, limits what any
+    ``r1^0`` estimate can reach.  The knee maximum of the phase-2 end is taken
+    on the unfiltered angle: it is a sharp turn, which filtering would blunt.
     """
 
-    cutoff_hz: float = 12.0
+    cutoff_hz: float = 8.0
+    heel_strike_window_s: float = 0.125
     n_phases = 3
     spec = "table2"
 
@@ -64,8 +79,9 @@ class TableIIPhases:
         lo, hi = max(cycle.start - pad, 0), min(cycle.end + pad, leg.n_frames)
         x = lowpass(leg.x[lo:hi], leg.rate_hz, self.cutoff_hz)[cycle.start - lo : cycle.end - lo]
         r1 = foot_position(x, lengths)[:, 0]
-        below = np.flatnonzero(r1[1:] < -0.8 * r1[0]) + 1
-        if r1[0] <= 0 or below.size == 0:
+        r1_0 = self.heel_strike_r1(leg, cycle, lengths)
+        below = np.flatnonzero(r1[1:] < -0.8 * r1_0) + 1
+        if r1_0 <= 0 or below.size == 0:
             raise PhaseError("phase 1 end (r1 < -0.8 r1 at heel strike) not reached")
         b1 = int(below[0])
         q2 = leg.x[seg, 1]
@@ -73,6 +89,21 @@ class TableIIPhases:
         if b2 <= b1 or b2 >= cycle.end - cycle.start - 1:
             raise PhaseError("no knee flexion maximum between phase 1 end and the next heel strike")
         return [cycle.start + b1, cycle.start + b2]
+
+    def heel_strike_r1(self, leg: LegKinematics, cycle: Cycle, lengths) -> float:
+        """``r1^0``: the foot's forward position at the heel strike, from a line on each side of it.
+
+        Least squares on the unfiltered ``r1`` of the frames within
+        ``heel_strike_window_s`` of the heel strike (inside the recording and
+        before the next heel strike) with the model
+        ``r1(t) = a + b (t - t_hs)_- + c (t - t_hs)_+``; ``a`` is returned.
+        """
+        m = max(int(round(self.heel_strike_window_s * leg.rate_hz)), 1)
+        lo, hi = max(cycle.start - m, 0), min(cycle.start + m + 1, cycle.end)
+        r1 = foot_position(leg.x[lo:hi], lengths)[:, 0]
+        t = np.arange(lo, hi, dtype=float) - cycle.start
+        design = np.stack([np.ones_like(t), np.minimum(t, 0.0), np.maximum(t, 0.0)], axis=1)
+        return float(np.linalg.lstsq(design, r1, rcond=None)[0][0])
 
 
 @dataclass(frozen=True)
