@@ -94,28 +94,36 @@ def progress_bar(total: int) -> Progress:
     )
 
 
-def each_with_progress(task: Callable, args: list, label: str, backend) -> tuple[list, int]:
-    """Run ``task`` on each of ``args`` (:func:`gaitcli.parallel.parallel_map`) under a progress bar.
+def each_with_progress(task: Callable, args: list, label: str, backend, consume: Callable = list) -> tuple:
+    """Run ``task`` on each of ``args`` (:func:`gaitcli.parallel.parallel_imap`) under a progress bar.
 
     A task returns its result or the :class:`GaitDataError` that made its file
     unusable; each error is reported on one line, in input order, and the rest
-    go on.  Returns the successful results and the number of failures.
+    go on.  ``consume`` is given the successful results, in input order, as an
+    iterator that yields each one as soon as it is known (default: ``list``
+    collects them).  Returns what ``consume`` returned and the number of
+    failures.
     """
-    from gaitcli.parallel import parallel_map
+    from gaitcli.parallel import parallel_imap
+
+    failures = 0
+
+    def successes(outcomes):
+        nonlocal failures
+        for outcome in outcomes:
+            if isinstance(outcome, GaitDataError):
+                if _state["debug"]:
+                    raise outcome
+                err.print(f"gait: error: {outcome.one_line()}", markup=False)
+                failures += 1
+            else:
+                yield outcome
 
     with progress_bar(len(args)) as bar:
         bar_task = bar.add_task(label, total=len(args))
-        outcomes = parallel_map(task, args, backend, lambda done, total, _: bar.update(bar_task, completed=done))
-    results, failures = [], 0
-    for outcome in outcomes:
-        if isinstance(outcome, GaitDataError):
-            if _state["debug"]:
-                raise outcome
-            err.print(f"gait: error: {outcome.one_line()}", markup=False)
-            failures += 1
-        else:
-            results.append(outcome)
-    return results, failures
+        outcomes = parallel_imap(task, args, backend, lambda done, total, _: bar.update(bar_task, completed=done))
+        consumed = consume(successes(outcomes))
+    return consumed, failures
 
 
 def open_backend(jobs: int, scheduler: str | None):
@@ -175,13 +183,14 @@ def ingest(
     as_csv = table_format(out) == "csv"
     derivative = DerivativeFilter(window_s=sg_window_s, order=sg_order)
     files = resolve_inputs(inputs, manifest)
+    tasks = [(f, side.value, derivative, as_csv) for f in files]
     with open_backend(jobs, scheduler) as backend:
-        tables, failures = each_with_progress(ingest_file, [(f, side.value, derivative, as_csv) for f in files],
-                                              "ingest", backend)
-    if as_csv:
-        write_csv_rows(tables, FRAME_COLUMNS, out)
-    else:
-        write_table(concat_tables(tables, FRAME_COLUMNS), out)
+        if as_csv:  # rows written as each file's turn comes, while later files are still read
+            _, failures = each_with_progress(ingest_file, tasks, "ingest", backend,
+                                             lambda chunks: write_csv_rows(chunks, FRAME_COLUMNS, out))
+        else:
+            tables, failures = each_with_progress(ingest_file, tasks, "ingest", backend)
+            write_table(concat_tables(tables, FRAME_COLUMNS), out)
     if failures:
         raise typer.Exit(1)
 

@@ -8,8 +8,9 @@ analysis where it runs.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Iterable
 
 import numpy as np
 
@@ -107,14 +108,16 @@ def ingest_file(args: tuple[InputFile, str, DerivativeFilter, bool]) -> "pd.Data
     return table.to_csv(index=False, header=False, lineterminator="\n") if as_csv else table
 
 
-def write_csv_rows(chunks: list[str], columns, out: str | None) -> None:
+def write_csv_rows(chunks: Iterable[str], columns, out: str | None) -> None:
     """Write the header and the CSV rows of :func:`ingest_file` to ``out`` (atomically) or stdout.
 
-    The bytes equal :func:`gaitcli.io.tables.write_table` of the concatenated tables.
+    The chunks are written as they come (an iterator lets writing overlap the
+    remaining tasks).  The bytes equal :func:`gaitcli.io.tables.write_table` of
+    the concatenated tables.
     """
     from gaitcli.io.tables import write_text
 
-    write_text(",".join(columns) + "\n" + "".join(chunks), out)
+    write_text(itertools.chain([",".join(columns) + "\n"], chunks), out)
 
 
 def analyse_file(item: InputFile, side: str, options: "CycleOptions") -> "list[LegCycles]":

@@ -13,14 +13,15 @@ order, so the output does not depend on where the tasks ran:
   imported only then (``pip install gaitcli[dask]``); workers must see the
   input files at the same paths, since tasks are given paths, not arrays.
 
-:func:`parallel_map` is ``[fn(item) for item in items]`` on a backend; tasks
-run under :func:`gaitcli.threads.single_threaded_blas` wherever they run.
+:func:`parallel_map` is ``[fn(item) for item in items]`` on a backend and
+:func:`parallel_imap` its lazy form, which yields each result in input order
+as soon as it and every earlier one are known; tasks run under :func:`gaitcli.threads.single_threaded_blas` wherever they run.
 """
 
 from __future__ import annotations
 
 import os
-from typing import Callable, Sequence
+from typing import Callable, Iterator, Sequence
 
 from gaitcli.errors import GaitUsageError
 from gaitcli.threads import single_threaded_blas
@@ -186,9 +187,20 @@ def parallel_map(fn: Callable, items: Sequence, backend: Backend | None = None, 
                  labels: Sequence[str] | None = None) -> list:
     """``[fn(item) for item in items]`` on ``backend``, results in input order.
 
-    Every task must be deterministic and independent (``fn`` a module-level
-    function, items picklable), so the results equal the serial ones.  With a
-    single item, or a serial backend, the tasks run in this process.
+    ``list(parallel_imap(...))``; see :func:`parallel_imap` for the parameters.
+    """
+    return list(parallel_imap(fn, items, backend, progress, labels))
+
+
+def parallel_imap(fn: Callable, items: Sequence, backend: Backend | None = None, progress: Progress | None = None,
+                  labels: Sequence[str] | None = None) -> Iterator:
+    """``(fn(item) for item in items)`` on ``backend``: each result in input order, as soon as it is known.
+
+    Result ``i`` is yielded once tasks ``0..i`` have finished, so a consumer can
+    write results while later tasks still run.  Every task must be
+    deterministic and independent (``fn`` a module-level function, items
+    picklable), so the results equal the serial ones.  With a single item, or
+    a serial backend, the tasks run in this process, one per result drawn.
 
     Parameters
     ----------
@@ -197,47 +209,44 @@ def parallel_map(fn: Callable, items: Sequence, backend: Backend | None = None, 
     backend : Backend, optional
         Default: serial.
     progress : callable, optional
-        ``progress(done, total, label)`` as tasks finish.
+        ``progress(done, total, label)`` as tasks finish (in completion order).
     labels : sequence of str, optional
         A label per item for ``progress``.
 
     Raises
     ------
     Exception
-        A task's exception: the one of the first failing item in input
-        order (as serially); the remaining tasks are cancelled.
+        A task's exception, when its turn in input order comes (as serially);
+        the remaining tasks are cancelled.  Closing the iterator early cancels
+        them too.
     """
     total = len(items)
     label = (lambda i: labels[i]) if labels else (lambda i: "")
     if backend is None or not backend.parallel or total <= 1:
-        out = []
         for i, item in enumerate(items):
-            out.append(_run_task(fn, item))
+            result = _run_task(fn, item)
             if progress is not None:
                 progress(i + 1, total, label(i))
-        return out
+            yield result
+        return
     submit, as_completed, abort = backend._executor()
     futures = {submit(fn, item): i for i, item in enumerate(items)}
-    results: list = [None] * total
-    finished = [False] * total
-    first_error: tuple[int, BaseException] | None = None
+    ready: dict[int, object] = {}
+    following = 0  # the next index to yield
+    completed = False
     try:
         for done, fut in enumerate(as_completed(list(futures)), start=1):
             i = futures[fut]
-            exc = fut.exception()
-            if exc is None:
-                results[i] = fut.result()
-                if progress is not None:
-                    progress(done, total, label(i))
-            elif first_error is None or i < first_error[0]:
-                first_error = (i, exc)
-            finished[i] = True
-            if first_error is not None and all(finished[: first_error[0]]):
-                break  # every earlier item succeeded: this is the error a serial run raises
-    except BaseException:
-        abort(futures)
-        raise
-    if first_error is not None:
-        abort(futures)
-        raise first_error[1]
-    return results
+            ready[i] = fut
+            if fut.exception() is None and progress is not None:
+                progress(done, total, label(i))
+            while following in ready:
+                head = ready.pop(following)
+                following += 1
+                if head.exception() is not None:
+                    raise head.exception()  # every earlier item succeeded: the error a serial run raises
+                yield head.result()
+        completed = True
+    finally:
+        if not completed:
+            abort(futures)

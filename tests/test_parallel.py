@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import os
 import socket
 import subprocess
 import sys
+import time
 
 import pytest
 from typer.testing import CliRunner
@@ -18,7 +20,7 @@ from gaitcli.io.tables import write_table
 from gaitcli.kinematics import DerivativeFilter
 from gaitcli.learning import Step1Options
 from gaitcli.model import ReferenceModel
-from gaitcli.parallel import Backend, connect, parallel_map
+from gaitcli.parallel import Backend, connect, parallel_imap, parallel_map
 from gaitcli.samples import collect_samples
 from gaitcli.simulate import simulate_dataset
 
@@ -60,6 +62,35 @@ def test_parallel_map_keeps_input_order_and_raises_the_first_failure_in_input_or
         with pytest.raises(GaitDataError, match="item 3 is bad"):  # as serially, not whichever finishes first
             parallel_map(_square_or_fail, [6, 3, 7, 5, 8], backend)
         assert parallel_map(_square_or_fail, [9, 2], backend) == [81, 4]  # and the backend still works
+
+
+def _wait_for(args: tuple[str, str | None]) -> str:
+    """Return ``name`` at once, or once the file ``flag`` exists (``timeout`` after 60 s)."""
+    name, flag = args
+    deadline = time.monotonic() + 60.0
+    while flag is not None and not os.path.exists(flag):
+        if time.monotonic() > deadline:
+            return "timeout"
+        time.sleep(0.01)
+    return name
+
+
+def test_parallel_imap_yields_each_result_before_later_tasks_finish(tmp_path):
+    """Task b waits for a flag that the consumer creates on receiving a: no deadlock, so a came first."""
+    flag = str(tmp_path / "got-a")
+    with Backend(2) as backend:
+        results = []
+        for r in parallel_imap(_wait_for, [("a", None), ("b", flag), ("c", None)], backend):
+            results.append(r)
+            if r == "a":
+                open(flag, "w").close()
+        assert results == ["a", "b", "c"]
+        # closing the iterator early cancels the rest, and the backend still works
+        os.remove(flag)
+        it = parallel_imap(_wait_for, [("a", None), ("b", flag)], backend)
+        assert next(it) == "a"
+        it.close()
+        assert parallel_map(_square_or_fail, [2, 4], backend) == [4, 16]
 
 
 def test_ingest_and_cycles_with_2_jobs_equal_serial(data, tmp_path):

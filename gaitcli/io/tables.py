@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Iterable
 
 from gaitcli.errors import GaitUsageError
 from gaitcli.io.atomic import atomic_path
@@ -44,14 +44,21 @@ def table_format(out: str | None) -> str:
     return fmt
 
 
-def write_text(text: str, out: str | None) -> None:
-    """Write ``text`` to ``out`` (atomically) or to stdout when ``out`` is None or ``-``."""
+def write_text(text: str | Iterable[str], out: str | None) -> None:
+    """Write ``text`` (a string, or pieces written as they come) to ``out`` (atomically) or to stdout.
+
+    ``out`` None or ``-`` means stdout.  With pieces, a file output is only
+    renamed into place after the last one, so an interrupted run leaves none.
+    """
+    pieces = (text,) if isinstance(text, str) else text
     if out is None or out == "-":
-        sys.stdout.write(text)
+        for piece in pieces:
+            sys.stdout.write(piece)
         sys.stdout.flush()
         return
-    with atomic_path(out) as tmp:
-        tmp.write_text(text, encoding="utf-8")
+    with atomic_path(out) as tmp, open(tmp, "w", encoding="utf-8", newline="") as fh:
+        for piece in pieces:
+            fh.write(piece)
 
 
 def json_lines(rows) -> str:
