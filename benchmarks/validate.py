@@ -214,6 +214,12 @@ def apd_task(seed: int, ref_policy: str, cfg: dict, n_cycles: int | None = None,
             rows.append({"group": group, "subject": subj, "speed": "all", "apd": r.apd, "linear": r.baselines["linear"],
                          "rbf": r.baselines["rbf"], "true": true, "label": r.label, "z": r.z})
             if by_speed:
+                for cad in CAD:  # the templates' difference per cadence (no Step 1 needed): its shape over speed
+                    m = ex["cadence"] == cad
+                    for name, template in (("linear", model.linear_), ("rbf", model.rbf_)):
+                        d = S.U[m] - template.predict(S.X[m])
+                        rows.append({"group": group, "subject": subj, "speed": f"cadence {cad}", "template": name,
+                                     "value": float(np.sum(d ** 2) / (m.sum() * model.sigma2_ref_))})
                 for sp, cad in SPEEDS.items():
                     m = ex["cadence"] == cad
                     if not m.any():
@@ -379,6 +385,13 @@ def summarise_apd(res: list[dict], ref: str, tag: str = "main") -> dict:
     out["labels"] = {g: [x["label"] for r in rs for x in r["rows"] if x["speed"] == "all" and x["group"] == g]
                      for g in ("normal", "abnormal")}
     out["fit_s"] = [r["fit_s"] for r in rs]
+    # template differences at every cadence
+    for cad in CAD:
+        for meas in ("linear", "rbf"):
+            for g in ("normal", "abnormal"):
+                out[("cadence", cad, meas, g)] = [x["value"] for r in rs for x in r["rows"]
+                                                  if x["speed"] == f"cadence {cad}" and x.get("template") == meas
+                                                  and x["group"] == g]
     # by speed
     for sp in SPEEDS:
         for meas in ("apd", "linear", "rbf"):
@@ -602,6 +615,8 @@ def build_summary(f10, apds, rob, kin, fig11, cfg) -> dict:
     s["fig17"] = {"median_normal_apd": med, "ratio_normal_apd": max(med.values()) / min(med.values()),
                   "per_seed_ratio": per_seed_ratio, "max_per_seed_ratio": max(per_seed_ratio),
                   "median_normal_rbf": rbfn, "rbf_grows": bool(rbfn["slow"] < rbfn["average"] < rbfn["fast"]),
+                  "rbf_by_cadence": {cad: float(np.median(a[("cadence", cad, "rbf", "normal")])) for cad in CAD},
+                  "linear_by_cadence": {cad: float(np.median(a[("cadence", cad, "linear", "normal")])) for cad in CAD},
                   "separated_by_speed": sep_speed,
                   "median_abnormal_apd": {sp: float(np.median(a[("speed", sp, "apd", "abnormal")])) for sp in SPEEDS}}
     for k, r in rob.items():
@@ -822,12 +837,23 @@ def render(args, cfg, f10, apds, rob, kin, fig11, files, outp, s, wall) -> str:
       f"worst single seed (mean of S6, S7): {f['max_per_seed_ratio']:.2f}.  Claim (consistent across "
       "speeds, within a factor 2): "
       + verdict(f["ratio_normal_apd"] <= 2.0, "the median normal APD varies by more than a factor 2 across speeds") + ".")
+    rc = f["rbf_by_cadence"]
+    low = min(rc, key=rc.get)
     w("* RBF baseline, normal subjects: " + ", ".join(f"{sp} {fmt(v)}" for sp, v in f["median_normal_rbf"].items())
-      + ".  Claim (grows with speed): " + verdict(f["rbf_grows"], "the median RBF difference does not increase "
-                                                  "monotonically from slow to fast") + ".")
+      + ".  Claim (grows with speed): " + verdict(
+          f["rbf_grows"], f"the template's difference is smallest at {low} spm, inside the range of the training "
+          "speeds, not at the slowest walk, and grows from there in both directions (table below)") + ".")
     w("* Normal vs abnormal separated at every speed (every normal APD < every abnormal APD, all seeds): "
       + verdict(all(f["separated_by_speed"].values()), "at " + ", ".join(sp for sp, ok in f["separated_by_speed"].items()
                                                                        if not ok) + " speed the groups overlap") + ".\n")
+    w("The templates' difference alone needs no Step 1, so it can be read at all five cadences (normal "
+      "test subjects, medians over seeds and S6/S7, in sigma^2_ref units):\n")
+    w("| template | " + " | ".join(f"{c} spm" for c in CAD) + " | max/min |")
+    w("|---|" + "---|" * (len(CAD) + 1))
+    for name, key in (("linear", "linear_by_cadence"), ("RBF", "rbf_by_cadence")):
+        v = f[key]
+        w(f"| {name} | " + " | ".join(fmt(v[c]) for c in CAD) + f" | {max(v.values()) / min(v.values()):.1f} |")
+    w("")
     w(FIG17_TEXT(s))
     # Robustness
     w("### 5. Robustness beyond the paper\n")
@@ -982,12 +1008,20 @@ def FIG17_TEXT(s):
         "linear policy may be small at the postures of slower walking.  The paper shows separation at all "
         "three speeds; that part of Fig. 17 is not reproduced." if bad else
         "; the groups separate at every speed.") )
-    rb = f["median_normal_rbf"]
+    rb, rc = f["median_normal_rbf"], f["rbf_by_cadence"]
+    low = min(rc, key=rc.get)
+    spread = max(rc.values()) / min(rc.values())
     out.append("* The RBF network's normal difference "
                + ("grows with speed, as the paper reports" if f["rbf_grows"] else
                   f"is {rb['fast'] / rb['slow']:.1f}x higher at fast than at slow speed but not monotonic "
                   f"(average {100 * (rb['average'] / rb['slow'] - 1):+.0f} % of slow); the paper reports growth")
-               + ": the template is the average motion, and walking at another speed departs from it.")
+               + ".  Over the five cadences it is lowest at "
+               f"{low} spm and {spread:.1f}x higher at its worst, against {f['ratio_normal_apd']:.2f}x for the APD: "
+               "the template is the average motion of the training speeds (93-140 spm), so a walk departs from it "
+               "in both directions, and more on the fast side, where the joint velocities are largest.  That is "
+               "the paper's point (an average template treats another speed as a deviation); its Fig. 17 shows "
+               "the slow walks closest to the template, which this simulator does not give: here the template "
+               "fits slow walks no better than average ones.")
     return "\n".join(out) + "\n"
 
 

@@ -2,7 +2,8 @@
 
 Asserts only the inequalities that hold in the full run (docs/validation.md).  Not asserted here:
 a monotonic growth of the RBF difference with speed (slow and average are equal within a few
-percent in the full run; fast is 3-4x higher, which is asserted) and the Fig. 11 trajectory
+percent in the full run; fast is 3-4x higher, and it rises from 119 to 140 spm, which is
+asserted) and the Fig. 11 trajectory
 criterion (reproduced with the full sizes only).  The quick run keeps the full run's 8 cycles per
 cadence for the test subjects: with 4, the per-speed normal APDs of 2 seeds (0.002-0.004) spread
 2.4x; with 8 they spread 1.4x and 1.1x for base seeds 0 and 2 (10 seeds, full sizes: 1.1x).
@@ -57,6 +58,11 @@ def test_normal_apd_consistent_across_speeds_and_rbf_higher_when_fast(summary):
     assert all(f["separated_by_speed"].values()), f
     rbf = f["median_normal_rbf"]
     assert rbf["fast"] > 2 * rbf["slow"], rbf
+    # over the five cadences the template's difference rises from the middle to the fast end, and varies
+    # with speed more than twice as much as the APD does
+    rc = f["rbf_by_cadence"]
+    assert rc[140] > rc[129] > rc[119], rc
+    assert max(rc.values()) / min(rc.values()) > 2 * f["ratio_normal_apd"], (rc, f["ratio_normal_apd"])
 
 
 @pytest.mark.parametrize("case", ["a", "b", "c"])
