@@ -47,7 +47,7 @@ def test_heel_strikes_and_phases_match_ground_truth(tmp_path, noise):
     if noise == 0.0:
         assert np.mean(boundaries <= 2) >= 0.99
     else:  # the phase-1 end (r1 < -0.8 r1^0, slow foot at the end of stance) under 0.5 deg noise
-        assert np.mean(boundaries <= 2) >= 0.98
+        assert np.mean(boundaries <= 2) >= 0.98  # seed 4: 99.2 %; seeds 4-13: 96.8-99.2 %
 
 
 def test_heel_strike_r1_averages_out_angle_noise():
