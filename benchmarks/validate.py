@@ -200,7 +200,7 @@ def apd_task(seed: int, ref_policy: str, cfg: dict, n_cycles: int | None = None,
     fit_s = time.perf_counter() - t0
     pi_ref_true = ref_true_policy(ref_policy)
     s2_true = policy_variance(pi_ref_true(ref.X))
-    rows = []
+    rows, templates = [], []
     for group, pol in (("normal", ref_policy), ("abnormal", SinusoidPolicy())):
         for k, subj in enumerate(("S6", "S7")):
             S, ex, f = collect([(subj, pol, "joint", 0.0, CAD)], n_cycles,
@@ -218,8 +218,8 @@ def apd_task(seed: int, ref_policy: str, cfg: dict, n_cycles: int | None = None,
                     m = ex["cadence"] == cad
                     for name, template in (("linear", model.linear_), ("rbf", model.rbf_)):
                         d = S.U[m] - template.predict(S.X[m])
-                        rows.append({"group": group, "subject": subj, "speed": f"cadence {cad}", "template": name,
-                                     "value": float(np.sum(d ** 2) / (m.sum() * model.sigma2_ref_))})
+                        templates.append({"group": group, "cadence": cad, "template": name,
+                                          "value": float(np.sum(d ** 2) / (m.sum() * model.sigma2_ref_))})
                 for sp, cad in SPEEDS.items():
                     m = ex["cadence"] == cad
                     if not m.any():
@@ -229,7 +229,7 @@ def apd_task(seed: int, ref_policy: str, cfg: dict, n_cycles: int | None = None,
                                  "linear": r.baselines["linear"], "rbf": r.baselines["rbf"], "true": float("nan"),
                                  "label": r.label, "z": r.z})
     return {"seed": seed, "ref": ref_policy, "tag": tag, "n_cycles": n_cycles, "noise_deg": noise_deg,
-            "rows": rows, "failed": failed, "fit_s": fit_s, "step2": model.diagnostics()["step2"],
+            "rows": rows, "templates": templates, "failed": failed, "fit_s": fit_s, "step2": model.diagnostics()["step2"],
             "threshold": model.calibration_.threshold}
 
 
@@ -389,9 +389,8 @@ def summarise_apd(res: list[dict], ref: str, tag: str = "main") -> dict:
     for cad in CAD:
         for meas in ("linear", "rbf"):
             for g in ("normal", "abnormal"):
-                out[("cadence", cad, meas, g)] = [x["value"] for r in rs for x in r["rows"]
-                                                  if x["speed"] == f"cadence {cad}" and x.get("template") == meas
-                                                  and x["group"] == g]
+                out[("cadence", cad, meas, g)] = [x["value"] for r in rs for x in r["templates"]
+                                                  if x["cadence"] == cad and x["template"] == meas and x["group"] == g]
     # by speed
     for sp in SPEEDS:
         for meas in ("apd", "linear", "rbf"):

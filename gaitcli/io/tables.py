@@ -56,7 +56,7 @@ def write_text(text: str | Iterable[str], out: str | None) -> None:
             sys.stdout.write(piece)
         sys.stdout.flush()
         return
-    with atomic_path(out) as tmp, open(tmp, "w", encoding="utf-8", newline="") as fh:
+    with atomic_path(out) as tmp, open(tmp, "w", encoding="utf-8") as fh:
         for piece in pieces:
             fh.write(piece)
 
