@@ -20,7 +20,6 @@ from pathlib import Path
 
 import numpy as np
 
-from gaitcli.apd import fit_phases
 from gaitcli.dataset import InputFile
 from gaitcli.kinematics import flexion_from_state
 from gaitcli.model import ReferenceModel
@@ -64,7 +63,7 @@ def main() -> None:
         model = ReferenceModel.load(args.model) if args.model else train(root, args.size)
         truth_rows = {k + 1: TABLE_II_A[k] for k in range(3)}
         print("case                  | personal RMS hip/knee per phase | template RMS        | truth-personal RMS "
-              "| personal mean diff | truth mean diff | personal end diff | truth end diff | Eq.10 ratio")
+              "| personal mean diff | truth mean diff | personal end diff | truth end diff | constraint deg")
         for pattern, cadence, subject in CASES:
             d = root / f"{pattern}_{cadence}_{subject}"
             simulate_dataset(d, subjects=[subject], cadences=(cadence,), n_cycles=6, seed=7,
@@ -73,8 +72,7 @@ def main() -> None:
                                                                                                "left")]
             s = collect_samples(legs)
             rate = legs[0].leg.rate_hz
-            fits = fit_phases(s, model.step1, model.score_n_rbf_, prior=model.policy_.predict)
-            ref, _ = personal_reference(s, fits, model.policy_.predict, model.curves_["mean"], rate)
+            ref, _ = personal_reference(s, model.constraint_, model.policy_.predict, model.curves_["mean"], rate)
             Xt = personal_trajectory(s, truth_rows, LinearPolicy(), 1.0 / rate)
             hip, knee = flexion_from_state(s.X)
             ht, kt = flexion_from_state(Xt)
@@ -85,7 +83,7 @@ def main() -> None:
             t_end = [D[last & (s.phase == k)].mean(0) for k in ref.phases]
             print(f"{pattern:10s} {cadence:3d} {subject} | {fmt(ref.rms_deg)} | {fmt(ref.template_rms_deg)} | "
                   f"{fmt(t_rms)} | {fmt(ref.mean_diff_deg)} | {fmt(t_mean)} | {fmt(ref.end_diff_deg)} | {fmt(t_end)} | "
-                  f"{' '.join(f'{r:.3f}' for r in ref.constraint_ratio)}")
+                  f"{' '.join(f'{model.constraint_[k].theta_deg:.1f}' for k in ref.phases)}")
             print(f"    {ref.sentence()}")
 
 

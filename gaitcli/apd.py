@@ -1,20 +1,32 @@
-"""Algorithm 2 of the paper, lines 1-6: the approximate policy difference (APD) of one subject.
+"""The approximate policy difference (APD, Eq. 11) of one subject, two ways.
 
-For each phase k of the subject's data: learn ``u_ns,new`` by Step 1 (Eq. 5),
-estimate the constraint ``N_k`` from it (Eq. 10, solved exactly as the minor
-eigenvectors of ``S = sum_n v_n v_n^T``), then
+Eq. (11) is
 
-    APD = 1 / (N sigma^2_ref) * sum_k sum_n |v_kn - N_k pi_ref(x_kn)|^2     (Eq. 11)
+    APD = 1 / (N sigma^2_ref) * sum_k sum_n |v_kn - N_k pi_ref(x_kn)|^2
 
-with ``sigma^2_ref`` the total variance of the reference policy over its
-training states (:attr:`gaitcli.learning.NullspacePolicy.sigma2_`).  The
-per-phase terms reported are the same sum restricted to phase k and divided by
-``N_k sigma^2_ref``, so ``APD = sum_k (N_k / N) APD_k``.
+with ``v`` the subject's nullspace component, ``N_k`` the subject's
+constraint of phase k and ``sigma^2_ref`` the total variance of the reference
+policy over its training states (:attr:`gaitcli.learning.NullspacePolicy.sigma2_`).
+
+* :func:`approximate_policy_difference`: the paper's Algorithm 2, lines 1-6:
+  per phase, ``v`` from Step 1 (Eq. 5) on the subject's data and ``N_k`` from
+  it (Eq. 10, the minor eigenvectors of ``S = sum_n v_n v_n^T``).  It needs
+  several walking speeds (Sec. 4.3.2; :mod:`gaitcli.identifiability`) and is
+  kept for the reproduction of the paper (``benchmarks/validate.py``).
+* :func:`cohort_policy_difference`, what ``gait score`` uses: ``N_k`` is the
+  healthy cohort's constraint of the phase (:class:`~gaitcli.identifiability.CohortConstraint`,
+  learnt in training) and ``v = N_k u``, which is exact when the subject's
+  constraint is the cohort's (``A u = b`` gives ``N u = N pi``).  No Step 1,
+  so it is valid for one speed and few cycles, deterministic and closed form
+  (docs/validation.md, "Clinical validity").
+
+The per-phase terms reported are the same sum restricted to phase k and
+divided by ``N_k sigma^2_ref``, so ``APD = sum_k (N_k / N) APD_k``.
 
 The "average template" baselines of Eq. (3) are scored on the same samples as
 ``1 / (N sigma^2_ref) sum_n |u_n - f(x_n)|^2`` (the joint-space differences of
 the paper's Figs. 13, 16 and 17, normalised the same way), and
-:class:`Calibration` turns leave-one-subject-out APDs into a healthy range.
+:mod:`gaitcli.calibration` turns healthy APDs into a limit.
 
 This module works on arrays and fitted estimators only; the reference model
 (:mod:`gaitcli.model`) uses it for its calibration and :mod:`gaitcli.scoring`
@@ -28,6 +40,7 @@ from typing import Callable
 
 import numpy as np
 
+from gaitcli.identifiability import CohortConstraint
 from gaitcli.learning import NullspaceComponent, Step1Options, fit_nullspace_component
 from gaitcli.nullspace import ConstraintEstimate, estimate_constraint
 from gaitcli.samples import Samples
@@ -150,20 +163,65 @@ def approximate_policy_difference(fits: list[PhaseFit], policy: Policy, sigma2_r
     return _summarise(parts, sigma2_ref)
 
 
-def template_difference(fits: list[PhaseFit], template: Policy, sigma2_ref: float) -> APD:
+def projected_difference(X: np.ndarray, U: np.ndarray, policy: Policy, N: np.ndarray) -> np.ndarray:
+    """Per-sample ``|N (u_n - pi_ref(x_n))|^2``: the Eq. (11) term with ``v = N u``.
+
+    With the constraint known, the nullspace component is exactly ``N u``
+    (``A u = b`` gives ``N u = u - A^+ b = N pi``), so Step 1 is not needed.
+    A change of walking speed changes only ``b``, which ``N`` removes when the
+    subject's constraint is ``N``'s; where it differs, part of the task is
+    seen as a policy difference (the price of borrowing the cohort's constraint).
+
+    Parameters
+    ----------
+    X, U : ndarray (n, 2)
+    policy : callable
+        ``pi_ref``.
+    N : ndarray (2, 2)
+        Nullspace projector of the phase (:attr:`CohortConstraint.N`).
+    """
+    D = (U - policy(X)) @ N.T
+    return np.einsum("nd,nd->n", D, D)
+
+
+def _by_phase(samples: Samples):
+    for k in sorted(int(k) for k in np.unique(samples.phase)):
+        m = samples.phase == k
+        yield k, samples.X[m], samples.U[m], samples.cycle[m]
+
+
+def cohort_policy_difference(samples: Samples, policy: Policy, constraints: dict[int, CohortConstraint],
+                             sigma2_ref: float) -> APD:
+    """Eq. (11) with the cohort's constraint per phase: ``1/(N sigma^2_ref) sum_k sum_n |N_k (u_kn - pi_ref(x_kn))|^2``.
+
+    Parameters
+    ----------
+    samples : Samples
+        One subject and side, phase-labelled.
+    policy : callable
+        ``pi_ref``.
+    constraints : dict of int to CohortConstraint
+        The cohort constraint of every phase present in ``samples``.
+    sigma2_ref : float
+    """
+    return _summarise([(k, projected_difference(X, U, policy, constraints[k].N), c)
+                       for k, X, U, c in _by_phase(samples)], sigma2_ref)
+
+
+def template_difference(samples: Samples, template: Policy, sigma2_ref: float) -> APD:
     """Eq. (3) baseline difference ``1/(N sigma^2_ref) sum_n |u_n - f(x_n)|^2`` on the same samples."""
     parts = []
-    for f in fits:
-        diff = f.U - template(f.X)
-        parts.append((f.phase, np.einsum("nd,nd->n", diff, diff), f.cycles))
+    for k, X, U, c in _by_phase(samples):
+        diff = U - template(X)
+        parts.append((k, np.einsum("nd,nd->n", diff, diff), c))
     return _summarise(parts, sigma2_ref)
 
 
 def bootstrap_ci(apd: APD, sigma2_ref: float, *, n_boot: int = 500, level: float = 0.95, seed: int = 0) -> tuple[float, float]:
     """Percentile bootstrap interval of the APD, resampling whole cycles.
 
-    The Step-1 models and constraint estimates are held fixed, so the interval
-    reflects cycle-to-cycle variation of the subject's walking given those fits.
+    The policy and constraints are held fixed, so the interval reflects the
+    cycle-to-cycle variation of the subject's walking.
     """
     rng = np.random.default_rng(seed)
     n = apd.cycle_sums.size
@@ -172,42 +230,3 @@ def bootstrap_ci(apd: APD, sigma2_ref: float, *, n_boot: int = 500, level: float
     alpha = (1.0 - level) / 2.0
     low, high = np.quantile(values, [alpha, 1.0 - alpha])
     return float(low), float(high)
-
-
-@dataclass(frozen=True)
-class Calibration:
-    """Healthy reference range of the APD from leave-one-subject-out scores.
-
-    The rule: ``z = (ln APD - mean) / sd`` over the natural logarithms of the
-    leave-one-subject-out APDs of the training cohort; ``threshold =
-    exp(mean + z_threshold * sd)`` (default mean + 2 SD in log space); a score
-    above the threshold is labelled ``abnormal``.
-
-    Attributes
-    ----------
-    loso_apd : tuple of float
-        One APD per (subject, side) left out.
-    mean_log, sd_log : float
-    z_threshold : float
-    """
-
-    loso_apd: tuple[float, ...]
-    mean_log: float
-    sd_log: float
-    z_threshold: float = 2.0
-
-    @classmethod
-    def from_scores(cls, apds: list[float], z_threshold: float = 2.0) -> "Calibration":
-        logs = np.log(np.asarray(apds, dtype=float))
-        sd = float(logs.std(ddof=1)) if logs.size > 1 else float("nan")
-        return cls(tuple(float(a) for a in apds), float(logs.mean()), sd, z_threshold)
-
-    @property
-    def threshold(self) -> float:
-        return float(np.exp(self.mean_log + self.z_threshold * self.sd_log))
-
-    def z(self, apd: float) -> float:
-        return float((np.log(apd) - self.mean_log) / self.sd_log) if self.sd_log > 0 else float("nan")
-
-    def label(self, apd: float) -> str:
-        return "abnormal" if apd > self.threshold else "normal"

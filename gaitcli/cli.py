@@ -636,11 +636,14 @@ def print_training_summary(model, out: Path, digest: str) -> None:
     err.print(table)
     s2 = diag["step2"]
     cal = model.calibration_
+    constraints = "; ".join(f"phase {k} {c.theta_deg:.1f} deg (SD {c.sd_deg:.1f} over {c.n})"
+                            for k, c in sorted(model.constraint_.items()))
     err.print(
         f"Step 2: rank {s2['rank']}/{s2['dim']} (without constraints the features resolve {s2['rank_free']}), "
-        f"condition {s2['cond']:.3g}, {s2['n_used']} samples "
-        f"({s2['n_dropped']} dropped); healthy APD threshold {cal.threshold:.3g} (exp(mean + "
-        f"{cal.z_threshold:g} SD) of log leave-one-subject-out APDs)",
+        f"condition {s2['cond']:.3g}, {s2['n_used']} samples ({s2['n_dropped']} dropped). Cohort constraints: "
+        f"{constraints}. Healthy limit of whole training recordings {cal.threshold:.3g} (prediction limit at "
+        f"{100 * cal.alpha:g} % false alarms from {cal.n} subjects); each score's limit is matched to the cycles "
+        "and speed of the scored recording",
         markup=False,
     )
     if s2["identifiable"] is False:

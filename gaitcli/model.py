@@ -4,7 +4,9 @@
 hyperparameters in ``__init__``, ``fit(samples)`` returns ``self``, learned
 attributes end in ``_``.  Fitting runs Algorithm 1 of the paper (Step 1 per
 subject, side and phase; Step 2 pooled), fits the Eq. (3) "average template"
-baselines on the same data, and calibrates the APD by leave-one-subject-out.
+baselines on the same data, learns each phase's cohort constraint and stores
+the per-cycle leave-one-subject-out terms from which scoring sets the healthy
+limit of a recording (:mod:`gaitcli.calibration`).
 
 File format (``.gaitref``), safe and deterministic: a zip archive (fixed
 timestamps) of ``meta.json`` (schema version, package version, every
@@ -26,7 +28,9 @@ import numpy as np
 from gaitcli import __version__
 from gaitcli.errors import GaitDataError
 from gaitcli.modelfile import FORMAT, jsonable, read_model, write_model
-from gaitcli.apd import Calibration, approximate_policy_difference, fit_phases
+from gaitcli.apd import fit_phases, projected_difference
+from gaitcli.calibration import ALPHA, CycleTable, PredictionLimit, matched_reference, prediction_limit
+from gaitcli.identifiability import CohortConstraint, cohort_constraint, phase_identifiability, speed_spread
 from gaitcli.learning import LinearTemplate, NullspacePolicy, RBFTemplate, Step1Options, Step2Share, step2_share
 from gaitcli.parallel import Backend, call, parallel_map
 from gaitcli.pipeline import Pipeline
@@ -34,7 +38,7 @@ from gaitcli.rbf import MAX_KMEANS_POINTS, RBFBasis
 from gaitcli.samples import Samples, cycle_curves
 from gaitcli.threads import single_threaded_blas
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 #: Fewest healthy subjects a reference is trained from.  The leave-one-subject-out calibration scores
 #: each subject against the others, so it needs at least two, and its spread (the threshold) needs
 #: at least two values.
@@ -59,8 +63,9 @@ class ReferenceModel:
         RBFs of the policy (paper Sec. 4.5.2: 50).
     rel_reg : float, default=1e-6
         Step-2 Tikhonov strength relative to the mean eigenvalue.
-    z_threshold : float, default=2.0
-        Calibration threshold in SDs of the log leave-one-subject-out APDs.
+    alpha : float, default=0.05
+        False-alarm rate of the healthy limit (a prediction limit on log APD,
+        :func:`gaitcli.calibration.prediction_limit`).
     seed : int, default=0
     side : {"left", "right", "both"}, default="left"
         Which leg(s) the reference is trained on (and can score).
@@ -85,9 +90,19 @@ class ReferenceModel:
         Total variance of ``pi_ref`` over the training states (Eq. 11 normaliser).
     linear_, rbf_ : LinearTemplate, RBFTemplate
         Eq. (3) baselines.
-    calibration_ : Calibration
+    constraint_ : dict of int to CohortConstraint
+        The cohort's constraint of each phase (scoring's ``N_k``, Eq. 11),
+        from the task directions of the training subjects' data.
     loso_ : list of dict
-        Leave-one-subject-out APD per (subject, side) with per-phase terms.
+        Per (subject, side), in group order: the leave-one-subject-out APD of
+        its whole training recording (policy and cohort constraint learnt
+        without it), per-phase terms, and its task direction per phase.
+    loso_cycles_ : CycleTable
+        The same terms per cycle and phase, from which scoring builds
+        training recordings like the scored one (:func:`gaitcli.calibration.matched_reference`).
+    calibration_ : PredictionLimit
+        The healthy limit for whole training recordings (summary only; a
+        score's limit is matched to its recording).
     curves_ : dict
         Reference hip/knee flexion band over the normalised cycle.
     files_ : list of dict
@@ -104,9 +119,6 @@ class ReferenceModel:
     timings_ : dict of str to float
         Wall time of each stage of the last fit (``step1`` includes loading the
         partitions, ``step2`` the baselines; not saved: files stay deterministic).
-    score_n_rbf_ : dict of int to int
-        Number of Step-1 RBFs per phase used when scoring (median of the
-        cross-validated choices in training).
     """
 
     def __init__(
@@ -115,7 +127,7 @@ class ReferenceModel:
         step1: Step1Options = Step1Options(),
         n_rbf_step2: int = 50,
         rel_reg: float = 1e-6,
-        z_threshold: float = 2.0,
+        alpha: float = ALPHA,
         seed: int = 0,
         side: str = "left",
         pipeline: Pipeline = Pipeline(),
@@ -125,7 +137,7 @@ class ReferenceModel:
         self.step1 = step1
         self.n_rbf_step2 = n_rbf_step2
         self.rel_reg = rel_reg
-        self.z_threshold = z_threshold
+        self.alpha = alpha
         self.seed = seed
         self.side = side
         self.pipeline = pipeline
@@ -149,9 +161,11 @@ class ReferenceModel:
            equations (:func:`gaitcli.learning.step2_share`); they are summed
            here in subject order and solved;
         3. calibration: each (subject, side) is scored as a new subject would
-           be, against Step 2 re-solved without its own share
+           be (:func:`gaitcli.apd.cohort_policy_difference`, cycle by cycle),
+           against Step 2 re-solved without its own share
            (:meth:`NullspacePolicy.without`; the Step-1 fits of the other
-           subjects are not repeated), plus its share of ``sigma^2_ref``.
+           subjects are not repeated) and the cohort constraint without its
+           own task direction, plus its share of ``sigma^2_ref``.
 
         Results are reduced in subject order, so the model does not depend on
         the backend or the number of workers.
@@ -219,25 +233,40 @@ class ReferenceModel:
             basis, sum(s.PP for s in shares), sum(s.PU for s in shares))
         self.timings_["step2"] = clock() - t0
         t0 = clock()
-        # a new subject's Step 1 uses, per phase, the median M chosen by cross-validation here
+        # the cohort constraint of each phase, from every (subject, side)'s task direction
         phases = sorted({k for _, _, k in self.components_})
-        self.score_n_rbf_ = {
-            k: int(np.median([c.n_rbf for (_, _, kk), c in self.components_.items() if kk == k])) for k in phases
-        }
-        # leave-one-subject-out calibration: each subject scored exactly as a new subject would be
-        # (Step 1 at score_n_rbf_), against Step 2 re-solved without the subject's share
+        rows = {key: r.constraint_rows[key] for r in step1 for key in r.constraint_rows}
+        self.constraint_ = {k: cohort_constraint(np.array([a for key, a in sorted(rows.items()) if key[2] == k]), k)
+                            for k in phases}
+        # leave-one-subject-out: each (subject, side) scored as a new subject would be, per cycle, against
+        # Step 2 re-solved without its share and the cohort constraint without its task direction
         index = {g: i for i, g in enumerate(groups)}
-        tasks = [CalibrationTask(p, r.groups, self.step1, self.score_n_rbf_, self.policy_.predictor(),
-                                 [self.policy_.without(index[g]) for g in r.groups], r.components)
+        tasks = [CalibrationTask(p, r.groups, self.policy_.predictor(),
+                                 [self.policy_.without(index[g]) for g in r.groups],
+                                 [{k: cohort_constraint(np.array([a for key, a in sorted(rows.items())
+                                                                  if key[2] == k and key[:2] != g]), k).N
+                                   for k in phases} for g in r.groups], r.components)
                  for p, r in zip(parts, step1)]
         calib = parallel_map(call, tasks, backend, progress, [f"calibration {s}" for s in names])
         # sigma^2_ref: total population variance of pi_ref over all training states
         self.sigma2_ref_ = float(_merge_moments([c.policy_moments for c in calib])[2].sum()) / n_samples
         self.policy_.sigma2_ = self.sigma2_ref_
-        self.loso_ = [{"subject": subject, "side": side, "apd": value / self.sigma2_ref_,
-                       "apd_phase": [v / self.sigma2_ref_ for v in phase_values]}
-                      for c in calib for (subject, side), (value, phase_values) in zip(c.groups, c.apd)]
-        self.calibration_ = Calibration.from_scores([r["apd"] for r in self.loso_], self.z_threshold)
+        cal_groups = [g for c in calib for g in c.groups]
+        per_group = [g_rows for c in calib for g_rows in c.cycles]
+        self.loso_cycles_ = CycleTable.from_array(np.array(
+            [(i, k, cycle, n, v) for i, g_rows in enumerate(per_group) for k, cycle, n, v in g_rows], float))
+        identifiable = {key: r.identifiable[key] for r in step1 for key in r.identifiable}
+        self.loso_ = [_loso_row(self.loso_cycles_, i, g, self.sigma2_ref_, {k: rows[(*g, k)] for k in phases})
+                      | {"identifiable": [identifiable[(*g, k)] for k in phases]} for i, g in enumerate(cal_groups)]
+        for k in phases:
+            if not any(identifiable[key] for key in identifiable if key[2] == k):
+                note = (f"phase {k}: no training recording spans several walking speeds, so the cohort "
+                        "constraint of the phase rests on the step-to-step variation of one speed; record the "
+                        "healthy subjects at two or more clearly different speeds")
+                self.notes_.append(note)
+                warn(note)
+        self.calibration_ = prediction_limit([r["apd"] for r in self.loso_], alpha=self.alpha,
+                                             n=len({r["subject"] for r in self.loso_}))
         if not self.calibration_.sd_log > 0:
             raise GaitDataError(
                 f"the {len(self.loso_)} leave-one-subject-out APDs do not vary (SD of their logarithms "
@@ -264,6 +293,27 @@ class ReferenceModel:
         self.n_phases_ = int(max(phases))
         self.meta_ = self.to_state()[0]
         return self
+
+    def healthy_limit(self, samples: Samples) -> PredictionLimit:
+        """The healthy limit of the APD for a recording like ``samples`` (one subject and side).
+
+        Each training (subject, side) gives one healthy APD of a pseudo-recording
+        with the scored recording's number of cycles at its speed(s): every
+        scored cycle matched to the training cycle closest in duration
+        (:func:`gaitcli.calibration.matched_reference`), each term left out of
+        the policy and the constraint it is scored with.  The limit is the
+        prediction limit of those values at false-alarm rate ``alpha``
+        (:func:`gaitcli.calibration.prediction_limit`), its ``n`` the number of
+        training subjects.  Cycle durations are compared in frames: the
+        recording must have the training frame rate.
+        """
+        self.check_is_fitted()
+        _, counts = np.unique(samples.cycle, return_counts=True)
+        weights = {k: float(np.mean(samples.phase == k)) for k in sorted(int(k) for k in np.unique(samples.phase))}
+        values, _ = matched_reference(self.loso_cycles_, counts, weights, self.sigma2_ref_)
+        ok = np.isfinite(values) & (values > 0)
+        groups = np.unique(self.loso_cycles_.group)[ok]
+        return prediction_limit(values[ok], alpha=self.alpha, n=len({self.loso_[g]["subject"] for g in groups}))
 
     def predict(self, X: np.ndarray) -> np.ndarray:
         """``pi_ref(x)`` at states X (n, 2), rad/s."""
@@ -308,6 +358,7 @@ class ReferenceModel:
             "curve_mean": self.curves_["mean"],
             "curve_sd": self.curves_["sd"],
             "phase_start_pct": self.curves_["phase_start_pct"],
+            "loso_cycles": self.loso_cycles_.to_array(),
         }
         meta = {
             "format": FORMAT,
@@ -317,7 +368,7 @@ class ReferenceModel:
                 "step1": asdict(self.step1) | {"n_rbf": list(self.step1.n_rbf)},
                 "n_rbf_step2": self.n_rbf_step2,
                 "rel_reg": self.rel_reg,
-                "z_threshold": self.z_threshold,
+                "alpha": self.alpha,
                 "seed": self.seed,
                 "side": self.side,
                 "pipeline": self.pipeline.to_dict(),
@@ -325,16 +376,10 @@ class ReferenceModel:
             "policy": policy_meta,
             "linear": linear_meta,
             "rbf": rbf_meta,
-            "score_n_rbf": {str(k): m for k, m in self.score_n_rbf_.items()},
             "n_phases": self.n_phases_,
             "sigma2_ref": self.sigma2_ref_,
-            "calibration": {
-                "loso": self.loso_,
-                "mean_log": self.calibration_.mean_log,
-                "sd_log": self.calibration_.sd_log,
-                "z_threshold": self.calibration_.z_threshold,
-                "threshold": self.calibration_.threshold,
-            },
+            "constraints": [c.to_json() for _, c in sorted(self.constraint_.items())],
+            "calibration": {"loso": self.loso_} | self.calibration_.to_json(),
             "diagnostics": self.diagnostics(),
             "cohort": self.cohort_,
             "files": self.files_,
@@ -380,7 +425,7 @@ class ReferenceModel:
         """Inverse of :meth:`to_state` (``meta`` must have passed :func:`validate_state`)."""
         p = meta["params"]
         step1 = Step1Options(**(p["step1"] | {"n_rbf": tuple(p["step1"]["n_rbf"])}))
-        model = cls(step1=step1, n_rbf_step2=p["n_rbf_step2"], rel_reg=p["rel_reg"], z_threshold=p["z_threshold"],
+        model = cls(step1=step1, n_rbf_step2=p["n_rbf_step2"], rel_reg=p["rel_reg"], alpha=p["alpha"],
                     seed=p["seed"], side=p["side"], pipeline=Pipeline.from_dict(p["pipeline"]))
         model.policy_ = NullspacePolicy.from_state(meta["policy"], _prefixed(arrays, "pi_"))
         model.linear_ = LinearTemplate.from_state(meta["linear"], _prefixed(arrays, "linear_"))
@@ -388,8 +433,9 @@ class ReferenceModel:
         model.sigma2_ref_ = meta["sigma2_ref"]
         cal = meta["calibration"]
         model.loso_ = cal["loso"]
-        model.calibration_ = Calibration(tuple(r["apd"] for r in cal["loso"]), cal["mean_log"], cal["sd_log"],
-                                         cal["z_threshold"])
+        model.calibration_ = PredictionLimit.from_json(cal)
+        model.constraint_ = {c["phase"]: CohortConstraint.from_json(c) for c in meta["constraints"]}
+        model.loso_cycles_ = CycleTable.from_array(arrays["loso_cycles"])
         model.curves_ = {"mean": arrays["curve_mean"], "sd": arrays["curve_sd"],
                          "phase_start_pct": arrays["phase_start_pct"]}
         model.cohort_ = meta["cohort"]
@@ -398,7 +444,6 @@ class ReferenceModel:
         model.unreadable_ = []
         model.meta_ = meta
         model.n_phases_ = meta["n_phases"]
-        model.score_n_rbf_ = {int(k): int(m) for k, m in meta["score_n_rbf"].items()}
         return model
 
 
@@ -419,11 +464,15 @@ def _prefixed(arrays: dict[str, np.ndarray], prefix: str) -> dict[str, np.ndarra
 
 
 def _get(meta: dict, path: str):
+    """The value at a dotted path; a numeric part indexes a list (``constraints.0.theta_deg``)."""
     node = meta
     for part in path.split("."):
-        if not isinstance(node, dict) or part not in node:
+        if isinstance(node, list) and part.isdigit() and int(part) < len(node):
+            node = node[int(part)]
+        elif isinstance(node, dict) and part in node:
+            node = node[part]
+        else:
             raise ModelFieldError(path, "missing")
-        node = node[part]
     return node
 
 
@@ -471,7 +520,7 @@ def validate_state(meta: dict, arrays: dict[str, np.ndarray]) -> None:
     low = _number(meta, "params.pipeline.bounds.min_s", positive=True, high=60.0)
     _number(meta, "params.pipeline.bounds.max_s", low=low, high=60.0)
     _number(meta, "params.pipeline.event_offset_frames", low=-1000, high=1000, integer=True)
-    _number(meta, "params.z_threshold", low=0.5, high=10.0)
+    _number(meta, "params.alpha", low=1e-4, high=0.49)
     d = _number(meta, "policy.dofs", low=2, high=2, integer=True)
     m = _number(meta, "policy.n_rbf", low=2, high=1000, integer=True)
     _number(meta, "policy.basis_sigma2", positive=True)
@@ -490,11 +539,19 @@ def validate_state(meta: dict, arrays: dict[str, np.ndarray]) -> None:
     _array(arrays, "curve_mean", (None, 2))
     _array(arrays, "curve_sd", (None, 2))
     _array(arrays, "phase_start_pct", (k,))
-    score_n_rbf = _get(meta, "score_n_rbf")
-    if not isinstance(score_n_rbf, dict) or sorted(score_n_rbf) != [str(j) for j in range(1, k + 1)]:
-        raise ModelFieldError("score_n_rbf", f"expected one entry per phase 1..{k}")
-    for j in score_n_rbf:
-        _number(meta, f"score_n_rbf.{j}", low=2, high=200, integer=True)
+    constraints = _get(meta, "constraints")
+    if not isinstance(constraints, list) or [c.get("phase") if isinstance(c, dict) else None
+                                             for c in constraints] != list(range(1, k + 1)):
+        raise ModelFieldError("constraints", f"expected one cohort constraint per phase 1..{k}")
+    for j, c in enumerate(constraints):
+        row = c.get("A")
+        if (not isinstance(row, list) or len(row) != 2
+                or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) for v in row)
+                or not 0.99 < float(np.hypot(*row)) < 1.01):
+            raise ModelFieldError(f"constraints.{j}.A", f"{json.dumps(row)[:40]} is not a unit row of 2 numbers")
+        _number(meta, f"constraints.{j}.theta_deg", low=0.0, high=180.0)
+        _number(meta, f"constraints.{j}.sd_deg", low=0.0, high=90.0)
+        _number(meta, f"constraints.{j}.n", low=1, integer=True)
     loso = _get(meta, "calibration.loso")
     if not isinstance(loso, list) or len(loso) < 2:
         raise ModelFieldError("calibration.loso", "expected at least 2 leave-one-subject-out scores")
@@ -507,7 +564,14 @@ def validate_state(meta: dict, arrays: dict[str, np.ndarray]) -> None:
             raise ModelFieldError(f"calibration.loso[{i}]", f"expected a positive apd and {k} positive apd_phase")
     _number(meta, "calibration.mean_log")
     _number(meta, "calibration.sd_log", positive=True, high=20.0)
-    _number(meta, "calibration.z_threshold", low=0.5, high=10.0)
+    _number(meta, "calibration.alpha", low=1e-4, high=0.49)
+    _number(meta, "calibration.n", low=2, integer=True)
+    table = _array(arrays, "loso_cycles", (None, 5))
+    if (table.shape[0] == 0 or np.any(table[:, :4] != np.round(table[:, :4])) or np.any(table[:, 3] < 1)
+            or np.any(table[:, 4] < 0) or not set(np.unique(table[:, 0]).astype(int)) == set(range(len(loso)))
+            or not set(np.unique(table[:, 1]).astype(int)) <= set(range(1, k + 1))):
+        raise ModelFieldError("arrays/loso_cycles.npy", "expected rows (group, phase, cycle, samples >= 1, "
+                              "sum >= 0) for every leave-one-subject-out group")
     for key in ("cohort", "files", "notes"):
         _get(meta, key)
 
@@ -582,11 +646,17 @@ class _Step1Result:
     curve_moments: tuple
     start_sum: np.ndarray
     start_count: np.ndarray
+    constraint_rows: dict = field(default_factory=dict)
+    identifiable: dict = field(default_factory=dict)
 
 
 @dataclass(frozen=True, eq=False)
 class Step1Task:
     """Worker: Step 1 (Eq. 5) for every side and phase of one subject, and its summaries.
+
+    Also each (side, phase)'s task direction (:func:`gaitcli.identifiability.phase_identifiability`),
+    the subject's share of the cohort constraint, and whether the subject's
+    own data identify it (several speeds).
 
     A (side, phase) subset with fewer than :data:`MIN_STEP1_CYCLES` accepted
     cycles is left out with a note (an overground walk gives 1-3 cycles per
@@ -611,12 +681,19 @@ class Step1Task:
         if not keys:
             return _Step1Result(self.part.subject, notes, unreadable, [], [], {}, 0, 0.0, np.empty((0, 2)), (),
                                 np.empty(0), np.empty(0))
-        components, states, sum_sq_v = {}, [], 0.0
+        components, states, sum_sq_v, rows, identifiable = {}, [], 0.0, {}, {}
+        spread = {side: speed_spread(samples.cycle[samples.side == side]) for side in np.unique(samples.side)}
         for key, sub in zip(keys, subsets):
             (fit,) = fit_phases(sub, self.options)
             components[key] = fit.component
             states.append(fit.X)
             sum_sq_v += float(np.einsum("nd,nd->", fit.V, fit.V))
+            inner = sub.interior_mask()
+            ident = phase_identifiability(sub.X[inner], sub.U[inner], sub.cycle[inner], spread=spread[key[1]],
+                                          phase=key[2], seed=self.options.seed)
+            theta = np.deg2rad(ident.theta_deg)
+            rows[key] = np.array([np.cos(theta), np.sin(theta)])
+            identifiable[key] = ident.identifiable
         X = np.concatenate(states)  # pooled order: side, then phase
         share_groups = sorted({(s, side) for s, side, _ in keys})
         complete = [g for g in share_groups if sum(1 for key in keys if key[:2] == g) == self.n_phases]
@@ -634,6 +711,8 @@ class Step1Task:
             curve_moments=_moments(curves),
             start_sum=np.nansum(starts, axis=0),
             start_count=np.sum(~np.isnan(starts), axis=0),
+            constraint_rows=rows,
+            identifiable=identifiable,
         )
 
 
@@ -663,16 +742,21 @@ class Step2Task:
 
 @dataclass(frozen=True, eq=False)
 class _CalibrationResult:
-    """Leave-one-subject-out APDs of one subject's sides (still to be divided by ``sigma^2_ref``)."""
+    """Leave-one-subject-out terms of one subject's sides: per group, rows (phase, cycle, samples, sum).
+
+    The sums are of ``|N_-i (u - pi_-i(x))|^2`` (still to be divided by
+    ``sigma^2_ref``); cycles are numbered 0.. within the group, so the model
+    does not depend on how the subjects were loaded.
+    """
 
     groups: list[tuple[str, str]]
-    apd: list[tuple[float, tuple[float, ...]]]
+    cycles: list[list[tuple[int, int, int, float]]]
     policy_moments: tuple
 
 
 @dataclass(frozen=True, eq=False)
 class CalibrationTask:
-    """Worker: score each side of one subject as a new subject against Step 2 without its share.
+    """Worker: score each side of one subject as a new subject, cycle by cycle, without its own data.
 
     Also returns the moments of ``pi_ref`` over the subject's Step-2 training
     states (its share of ``sigma^2_ref``).
@@ -682,30 +766,48 @@ class CalibrationTask:
     part : Partition
     groups : list of (subject, side)
         The sides to calibrate (every phase fitted in Step 1).
-    options : Step1Options
-    n_rbf : dict of int to int
-        Step-1 RBFs per phase, as scoring uses.
     policy : NullspacePolicy
         ``pi_ref`` (for the moments).
     minus : list of NullspacePolicy
         Per group, Step 2 re-solved without that group's share.
+    constraints : list of dict of int to ndarray (2, 2)
+        Per group, the cohort's ``N_k`` per phase without that group's task direction.
+    components : dict
+        The subject's Step-1 components (their states are its Step-2 training states).
     """
 
     part: "Partition"
     groups: list[tuple[str, str]]
-    options: Step1Options
-    n_rbf: dict[int, int]
     policy: NullspacePolicy
     minus: list[NullspacePolicy]
+    constraints: list[dict[int, np.ndarray]]
     components: dict = field(default_factory=dict)
 
     def __call__(self) -> _CalibrationResult:
         samples, _, _ = self.part.load()
-        apd = []
-        for (subject, side), pi_minus in zip(self.groups, self.minus):
+        cycles = []
+        for (subject, side), pi_minus, N in zip(self.groups, self.minus, self.constraints):
             own = samples.select((samples.subject == samples.subjects.index(subject)) & (samples.side == side))
-            fits = fit_phases(own, self.options, self.n_rbf, prior=pi_minus.predict)
-            a = approximate_policy_difference(fits, pi_minus.predict, 1.0)
-            apd.append((a.value, a.phase_values))
+            ids, local = np.unique(own.cycle, return_inverse=True)
+            rows = []
+            for k in sorted(N):
+                m = own.phase == k
+                sq = projected_difference(own.X[m], own.U[m], pi_minus.predict, N[k])
+                c = local[m]
+                sums, counts = np.bincount(c, weights=sq, minlength=ids.size), np.bincount(c, minlength=ids.size)
+                rows += [(k, int(j), int(counts[j]), float(sums[j])) for j in np.flatnonzero(counts)]
+            cycles.append(rows)
         X = [_group_arrays(samples, self.components, *g)[0] for g in sorted({k[:2] for k in self.components})]
-        return _CalibrationResult(self.groups, apd, _moments(self.policy.predict(np.concatenate(X))))
+        return _CalibrationResult(self.groups, cycles, _moments(self.policy.predict(np.concatenate(X))))
+
+
+def _loso_row(table: CycleTable, group: int, subject_side: tuple[str, str], sigma2: float,
+              rows: dict[int, np.ndarray]) -> dict:
+    """The leave-one-subject-out APD of one group's whole training recording, and its per-phase terms."""
+    m = table.group == group
+    phases = sorted(rows)
+    per_phase = [float(table.sq_sum[m & (table.phase == k)].sum() / (table.count[m & (table.phase == k)].sum()
+                                                                      * sigma2)) for k in phases]
+    return {"subject": subject_side[0], "side": subject_side[1],
+            "apd": float(table.sq_sum[m].sum() / (table.count[m].sum() * sigma2)), "apd_phase": per_phase,
+            "theta_deg": [float(np.mod(np.rad2deg(np.arctan2(rows[k][1], rows[k][0])), 180.0)) for k in phases]}

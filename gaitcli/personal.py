@@ -6,16 +6,13 @@ nullspace part from the policy ``pi``.  Its Sec. 7 names as future work keeping
 the patient's own task and replacing only the policy by the healthy reference
 ``pi_ref``.  This module does that, phase by phase:
 
-1. From Step 1 (Eq. 5) and Eq. (10) (:func:`gaitcli.apd.fit_phases`), phase k
-   of the subject has the nullspace-component estimate ``v_k(x)`` (``u_ns``)
-   and, from it, the constraint estimate ``a_k`` (one unit row, d = 2,
-   ``N_k = I - a_k^T a_k``).  The patient's task-space part is
-   ``u_ts = A^+ b = a_k^T (a_k . u)`` (Eq. 1, unit row): ``b = a_k . u``.
-   (``u - v_k`` was tried as the task part as well: it equals ``A^+ b`` when
-   ``v_k`` lies in the estimated nullspace, but it carries the Step-1 fit error
-   of ``v_k`` into the task and was up to 6 times further from a healthy
-   subject's own motion on simulated data (85 spm, small model: 6.7 against
-   1.95 deg hip RMS in phase 2), so ``v_k`` enters only through ``a_k``.)
+1. Phase k has the constraint ``a_k`` (one unit row, d = 2,
+   ``N_k = I - a_k^T a_k``): the healthy cohort's constraint of the phase,
+   the same one scoring uses (:class:`gaitcli.identifiability.CohortConstraint`;
+   a patient's own Step 1 and Eq. (10) cannot identify it from one walking
+   speed, see docs/validation.md "Clinical validity").  The patient's
+   task-space part is ``u_ts = A^+ b = a_k^T (a_k . u)`` (Eq. 1, unit row):
+   ``b = a_k . u``.
 2. ``b`` is carried along the phase as **each cycle's own** ``b(t)`` on the
    observed time grid, not as a mean over cycles against phase progress ``s``:
    a cycle's task (its speed and step length that cycle) is what the patient
@@ -35,12 +32,6 @@ the patient's own task and replacing only the policy by the healthy reference
    as a swing difference; the first phase starts at initial contact, so phase 1
    is the issue's "from initial contact".  The result is the personal healthy
    trajectory of hip and knee per cycle.
-4. Constraint identifiability: scoring uses the Eq. (10) estimate of every
-   phase whatever its eigenvalue gap (no identifiability flag exists in
-   :class:`gaitcli.nullspace.ConstraintEstimate` yet), and so does this module.
-   Each phase's eigenvalue ratio ``e_1 / e_2`` of Eq. (10) is reported beside it;
-   above :data:`POOR_RATIO` the phase is flagged as poorly determined and the
-   plain-words sentence leaves it out (its numbers stay in the row).
 
 Outputs (:class:`PersonalReference`, the optional ``personal`` block of a
 score row): per phase the RMS and the mean (sign: + = patient more flexed)
@@ -72,10 +63,6 @@ Policy = Callable[[np.ndarray], np.ndarray]
 DECIMALS = 1
 #: Below this difference (deg) the sentence says the patient moves as a healthy walker would.
 SAME_DEG = 1.0
-#: Eq. (10) eigenvalue ratio ``e_1 / e_2`` above which a phase's constraint counts as poorly determined
-#: (simulated healthy subjects, 6 cycles: 0.02-0.16 where the personal reference is within 2 deg, 0.44 where
-#: it is 45 deg off); such phases are flagged and left out of the sentence.
-POOR_RATIO = 0.25
 
 
 def _runs(phase: np.ndarray, cycle: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -95,7 +82,7 @@ def personal_trajectory(samples: Samples, rows: dict[int, np.ndarray], policy: P
     samples : Samples
         One subject and side, the frames of a cycle in time order.
     rows : dict of int to ndarray (d,)
-        Constraint row ``a_k`` per phase (Eq. 10), normalised here.
+        Constraint row ``a_k`` per phase, normalised here.
     policy : callable
         ``pi_ref``, (n, d) to (n, d).
     dt : float
@@ -186,8 +173,6 @@ class PersonalReference:
         peak knee flexion in swing, end of swing).
     template_rms_deg : tuple of (float, float)
         Per phase, RMS of the patient's curves from the cohort's average curve, deg (contrast).
-    constraint_ratio : tuple of float
-        Eq. (10) eigenvalue ratio ``e_1 / e_2`` per phase (near 0: well determined).
     curve_deg : ndarray (P, 2)
         Mean personal healthy hip and knee flexion over the normalised cycle.
     """
@@ -197,44 +182,30 @@ class PersonalReference:
     mean_diff_deg: tuple[tuple[float, float], ...]
     end_diff_deg: tuple[tuple[float, float], ...]
     template_rms_deg: tuple[tuple[float, float], ...]
-    constraint_ratio: tuple[float, ...]
     curve_deg: np.ndarray
 
-    @property
-    def poorly_determined(self) -> tuple[int, ...]:
-        """Phases whose Eq. (10) constraint is poorly determined (ratio above :data:`POOR_RATIO`)."""
-        return tuple(k for k, r in zip(self.phases, self.constraint_ratio) if r > POOR_RATIO)
-
-    def largest(self) -> tuple[int, int] | None:
-        """(phase index, joint index) of the largest rounded RMS difference among well-determined phases."""
+    def largest(self) -> tuple[int, int]:
+        """(phase index, joint index) of the largest rounded RMS difference."""
         rms = np.round(np.asarray(self.rms_deg, float), DECIMALS)
-        rms[[k in self.poorly_determined for k in self.phases]] = -1.0
-        if rms.max() < 0:
-            return None
         i, j = np.unravel_index(int(np.argmax(rms)), rms.shape)
         return int(i), int(j)
 
     def sentence(self) -> str:
         """The plain-words summary of the largest difference; its numbers are the rounded values of the row."""
-        best = self.largest()
-        if best is None:
-            return "No phase has a well-determined constraint: no personal healthy reference is given in words."
-        i, j = best
+        i, j = self.largest()
         joint = ("hip", "knee")[j]
         rms = round(float(self.rms_deg[i][j]), DECIMALS)
         mean = round(float(self.mean_diff_deg[i][j]), DECIMALS)
-        left_out = "".join(f"; phase {k} left out: its constraint is poorly determined" for k in self.poorly_determined)
         if rms < SAME_DEG:
             return ("In every phase hip and knee move within "
-                    f"{SAME_DEG:.{DECIMALS}f} deg RMS of how a healthy walker would at this speed and step"
-                    f"{left_out}.")
+                    f"{SAME_DEG:.{DECIMALS}f} deg RMS of how a healthy walker would at this speed and step.")
         how = (f"{abs(mean):.{DECIMALS}f} deg {'more' if mean > 0 else 'less'} flexed on average"
                if abs(mean) >= SAME_DEG else "as flexed on average but with a different shape")
         end = round(float(self.end_diff_deg[i][j]), DECIMALS)
         at_end = (f"{abs(end):.{DECIMALS}f} deg {'more' if end > 0 else 'less'} flexed at the end of the phase"
                   if abs(end) >= SAME_DEG else "about as flexed at the end of the phase")
         return (f"In phase {self.phases[i]} the {joint} is {how} than a healthy walker's would be at this speed "
-                f"and step, and {at_end} ({rms:.{DECIMALS}f} deg RMS difference{left_out}).")
+                f"and step, and {at_end} ({rms:.{DECIMALS}f} deg RMS difference).")
 
     def to_json(self) -> dict:
         def pairs(v):
@@ -246,7 +217,6 @@ class PersonalReference:
             "mean_diff_deg": pairs(self.mean_diff_deg),
             "end_diff_deg": pairs(self.end_diff_deg),
             "template_rms_deg": pairs(self.template_rms_deg),
-            "constraint_ratio": [round(float(v), 4) for v in self.constraint_ratio],
             "curve_deg": [[round(float(v), 3) for v in self.curve_deg[:, j]] for j in range(2)],
             "sentence": self.sentence(),
         }
@@ -262,29 +232,26 @@ class PersonalReference:
                 raise ValueError(f"{len(v)} {key} values for {k} phases")
             return v
 
-        if len(d["constraint_ratio"]) != k:
-            raise ValueError(f"{len(d['constraint_ratio'])} constraint_ratio values for {k} phases")
         curve = np.asarray(d["curve_deg"], float).T
         if curve.ndim != 2 or curve.shape[1] != 2:
             raise ValueError("curve_deg must be [hip values, knee values]")
         out = cls(tuple(int(p) for p in d["phases"]), pairs("rms_deg"), pairs("mean_diff_deg"),
-                  pairs("end_diff_deg"), pairs("template_rms_deg"), tuple(float(v) for v in d["constraint_ratio"]),
-                  curve)
+                  pairs("end_diff_deg"), pairs("template_rms_deg"), curve)
         if d.get("sentence", out.sentence()) != out.sentence():
             raise ValueError("sentence does not match the numbers of the block")
         return out
 
 
-def personal_reference(samples: Samples, fits, policy: Policy, template: np.ndarray, rate_hz: float,
+def personal_reference(samples: Samples, constraints: dict, policy: Policy, template: np.ndarray, rate_hz: float,
                        n_points: int = 101) -> tuple[PersonalReference, np.ndarray]:
-    """The personal reference of one subject and side from its Step-1 / Eq. (10) fits.
+    """The personal reference of one subject and side (module docstring).
 
     Parameters
     ----------
     samples : Samples
         The scored samples (one subject and side).
-    fits : list of gaitcli.apd.PhaseFit
-        From :func:`gaitcli.apd.fit_phases` on ``samples``.
+    constraints : dict of int to CohortConstraint
+        The cohort constraint of every phase of ``samples`` (``ReferenceModel.constraint_``).
     policy : callable
         ``pi_ref``.
     template : ndarray (n_points, 2)
@@ -298,23 +265,21 @@ def personal_reference(samples: Samples, fits, policy: Policy, template: np.ndar
     ndarray (n, 2)
         The personal healthy state at every sample.
     """
-    rows = {f.phase: f.constraint.A[0] for f in fits}
+    phases = tuple(sorted(int(k) for k in np.unique(samples.phase)))
+    rows = {k: constraints[k].A[0] for k in phases}
     Xp = personal_trajectory(samples, rows, policy, 1.0 / rate_hz)
     hip, knee = flexion_from_state(samples.X)
     hip_p, knee_p = flexion_from_state(Xp)
     diff = np.column_stack([hip - hip_p, knee - knee_p])
-    phases = tuple(f.phase for f in fits)
     own, starts = cycle_curves(samples, n_points)
     mine, _ = cycle_curves(Samples(Xp, samples.U, samples.subject, samples.side, samples.phase, samples.cycle,
                                    samples.subjects), n_points)
-    ratio = tuple(float(f.constraint.eigenvalues[0] / f.constraint.eigenvalues[1])
-                  if f.constraint.eigenvalues[1] > 0 else 1.0 for f in fits)
     last = np.r_[(np.diff(samples.phase) != 0) | (np.diff(samples.cycle) != 0), True]  # a phase's last frame
     ref = PersonalReference(
         phases, _per_phase_rms(diff, samples.phase, phases),
         tuple(tuple(float(v) for v in diff[samples.phase == k].mean(axis=0)) for k in phases),
         tuple(tuple(float(v) for v in diff[last & (samples.phase == k)].mean(axis=0)) for k in phases),
-        template_rms(own, starts, np.asarray(template, float)), ratio, mine.mean(axis=0))
+        template_rms(own, starts, np.asarray(template, float)), mine.mean(axis=0))
     return ref, Xp
 
 
@@ -349,7 +314,6 @@ def trajectory_table(model, legs, min_cycles: int) -> tuple["pd.DataFrame", list
     """
     import pandas as pd
 
-    from gaitcli.apd import fit_phases
     from gaitcli.errors import GaitDataError
     from gaitcli.samples import collect_samples
 
@@ -370,8 +334,7 @@ def trajectory_table(model, legs, min_cycles: int) -> tuple["pd.DataFrame", list
         if len(rates) != 1:
             raise GaitDataError(f"subject {subject!r} {side}: recordings at frame rates {sorted(rates)} Hz; "
                                 "expected one rate per subject and side", file=str(members[0].item.path))
-        fits = fit_phases(samples, model.step1, model.score_n_rbf_, prior=model.policy_.predict)
-        _, Xp = personal_reference(samples, fits, model.policy_.predict, np.asarray(model.curves_["mean"]),
+        _, Xp = personal_reference(samples, model.constraint_, model.policy_.predict, np.asarray(model.curves_["mean"]),
                                    rates.pop())
         files, frames = [], []
         for lc in members:  # the order and frames of collect_samples

@@ -223,7 +223,7 @@ class Pipeline:
         events = self.detect(leg)
         cycles = segment_cycles(leg, events, self.bounds)
         labels, cycles, phased = assign_phases(leg, cycles, self.phases)
-        return LegCycles(item, leg, events, cycles, labels, phased)
+        return LegCycles(item, leg, events, cycles, labels, phased, self.derivative.window_frames(leg.rate_hz))
 
     def analyse_file(self, item: InputFile, side: str = "both", *, context_side: bool = False) -> "list[LegCycles]":
         """Read one file once and analyse each requested leg (and the other one, see :meth:`legs`)."""
@@ -237,7 +237,8 @@ def sides_of(side: str) -> tuple[str, ...]:
 
 @dataclass(frozen=True)
 class LegCycles:
-    """A leg with its events, all candidate cycles, and the phase label of every frame."""
+    """A leg with its events, all candidate cycles, the phase label of every frame, and the derivative
+    filter's window length in frames (``derivative_frames``)."""
 
     item: InputFile
     leg: LegKinematics
@@ -245,6 +246,7 @@ class LegCycles:
     cycles: list[Cycle]
     labels: np.ndarray
     phased: list[PhasedCycle]
+    derivative_frames: int = 1
 
     @property
     def accepted(self) -> list[Cycle]:

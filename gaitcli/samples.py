@@ -34,6 +34,12 @@ class Samples:
     cycle : ndarray of int (n,)
         Cycle id, unique over the whole sample set.
     subjects : tuple of str
+    interior : ndarray of bool (n,) or None
+        True where the derivative filter's window lies inside the sample's
+        phase, so ``u`` is that phase's action alone; near a phase switch the
+        Savitzky-Golay window blends the two phases' velocities (on simulated
+        gait this turned the task directions of phases 1 / 2 by 11 / 7 deg).
+        None: not known (every sample counts as interior).
     """
 
     X: np.ndarray
@@ -43,6 +49,7 @@ class Samples:
     phase: np.ndarray
     cycle: np.ndarray
     subjects: tuple[str, ...]
+    interior: np.ndarray | None = None
 
     @property
     def n(self) -> int:
@@ -51,7 +58,11 @@ class Samples:
     def select(self, mask: np.ndarray) -> "Samples":
         """The samples where ``mask`` is true."""
         return Samples(self.X[mask], self.U[mask], self.subject[mask], self.side[mask], self.phase[mask],
-                       self.cycle[mask], self.subjects)
+                       self.cycle[mask], self.subjects, None if self.interior is None else self.interior[mask])
+
+    def interior_mask(self) -> np.ndarray:
+        """:attr:`interior`, all True when unknown."""
+        return np.ones(self.n, bool) if self.interior is None else self.interior
 
     def groups(self) -> list[tuple[str, str, int]]:
         """The (subject, side, phase) subsets present, sorted (paper's D_{i,k})."""
@@ -73,7 +84,7 @@ def collect_samples(legs: list[LegCycles]) -> Samples:
     Subjects are ordered by name; cycle ids count up in input order.
     """
     subjects = tuple(sorted({lc.item.subject for lc in legs}))
-    parts: dict[str, list] = {k: [] for k in ("X", "U", "subject", "side", "phase", "cycle")}
+    parts: dict[str, list] = {k: [] for k in ("X", "U", "subject", "side", "phase", "cycle", "interior")}
     next_id = 0
     for lc in legs:
         for pc in lc.phased:
@@ -83,8 +94,10 @@ def collect_samples(legs: list[LegCycles]) -> Samples:
             parts["U"].append(lc.leg.u[sl])
             parts["subject"].append(np.full(n, subjects.index(lc.item.subject)))
             parts["side"].append(np.full(n, lc.leg.side))
-            parts["phase"].append(lc.labels[sl].astype(int))
+            labels = lc.labels[sl].astype(int)
+            parts["phase"].append(labels)
             parts["cycle"].append(np.full(n, next_id))
+            parts["interior"].append(_interior(labels, lc.derivative_frames // 2))
             next_id += 1
     if next_id == 0:
         return Samples(np.empty((0, 2)), np.empty((0, 2)), np.empty(0, int), np.empty(0, "<U5"),
@@ -97,7 +110,22 @@ def collect_samples(legs: list[LegCycles]) -> Samples:
         np.concatenate(parts["phase"]),
         np.concatenate(parts["cycle"]),
         subjects,
+        np.concatenate(parts["interior"]),
     )
+
+
+def _interior(labels: np.ndarray, half: int) -> np.ndarray:
+    """Frames of one cycle at least ``half`` frames from a change of phase label (see :attr:`Samples.interior`).
+
+    The cycle's ends count as changes: before initial contact the leg was in
+    the last phase of the previous cycle, after the cycle in the first.
+    """
+    near = np.zeros(labels.size, bool)
+    near[:half] = True
+    near[labels.size - half:] = True
+    for j in np.flatnonzero(np.diff(labels) != 0):  # the change lies between frames j and j + 1
+        near[max(j + 1 - half, 0): j + 1 + half] = True
+    return ~near
 
 
 def cycle_curves(samples: Samples, n_points: int = 101) -> tuple[np.ndarray, np.ndarray]:

@@ -1,7 +1,11 @@
 """Scoring subjects against a fitted reference model: the library side of ``gait score``.
 
-:func:`score_subject` runs Algorithm 2 (:mod:`gaitcli.apd`) for one subject
-and side against a :class:`~gaitcli.model.ReferenceModel`; :func:`score_legs`
+:func:`score_subject` scores one subject and side against a
+:class:`~gaitcli.model.ReferenceModel`: the APD of Eq. (11) with the
+cohort's constraint per phase (:func:`gaitcli.apd.cohort_policy_difference`),
+the healthy limit of a recording like this one (:meth:`ReferenceModel.healthy_limit`)
+and how well the subject's own data would identify each phase's constraint
+(:mod:`gaitcli.identifiability`); :func:`score_legs`
 groups analysed legs into subjects (and sessions) and scores them as
 independent tasks; :class:`SubjectScore` is the one schema of a score row
 (``to_json`` / ``from_json``), read back by ``gait report``.
@@ -19,9 +23,10 @@ from typing import TYPE_CHECKING, Any, Callable
 import numpy as np
 
 from gaitcli import __version__
-from gaitcli.apd import approximate_policy_difference, bootstrap_ci, fit_phases, template_difference
+from gaitcli.apd import bootstrap_ci, cohort_policy_difference, template_difference
 from gaitcli.dataset import sha256_file
 from gaitcli.errors import GaitDataError
+from gaitcli.identifiability import phase_identifiability, speed_spread
 from gaitcli.model import ReferenceModel
 from gaitcli.modelfile import jsonable
 from gaitcli.parallel import Backend, call, parallel_map
@@ -251,9 +256,16 @@ FIELDS: dict[str, tuple[Callable[[Any], bool], str]] = {
     "baselines": (lambda v: isinstance(v, dict) and bool(v) and all(isinstance(k, str) and _is_number(x)
                                                                     for k, x in v.items()),
                   'an object of numbers, e.g. {"linear": 0.1, "rbf": 0.2}'),
-    "constraint_theta_deg": (lambda v: isinstance(v, list) and all(x is None or _is_number(x) for x in v),
-                             "a list of angles in degrees (or null), one per phase"),
-    "step1_n_rbf": (lambda v: isinstance(v, list) and all(_is_count(x) for x in v), "a list of whole numbers"),
+    "false_alarm_rate": (lambda v: _is_number(v) and 0 < v < 0.5, "the limit's nominal false-alarm rate (0..0.5)"),
+    "false_alarm_interval": (lambda v: _is_ci(v) and 0 <= v[0] and v[1] <= 1,
+                             "[low, high] of the limit's actual false-alarm rate (0..1)"),
+    "limit_subjects": (lambda v: _is_count(v) and v >= 2, "the number of training subjects behind the limit (>= 2)"),
+    "constraint_theta_deg": (lambda v: isinstance(v, list) and all(_is_number(x) for x in v),
+                             "a list of angles in degrees, one per phase"),
+    "constraint_ci_deg": (lambda v: isinstance(v, list) and all(_is_number(x) for x in v),
+                          "a list of interval half-widths in degrees, one per phase"),
+    "identifiable": (lambda v: isinstance(v, list) and all(isinstance(x, bool) for x in v),
+                     "a list of true/false, one per phase"),
     "files": (lambda v: _is_str_list(v) and bool(v), "a non-empty list of file paths"),
     "file_sha256": (lambda v: isinstance(v, list) and all(_is_sha256(x) for x in v), "a list of SHA-256 digests"),
     "pipeline": (lambda v: isinstance(v, dict), "the settings object of the model (events, phases, filter)"),
@@ -314,13 +326,27 @@ class SubjectScore(ScoreRow):
         Per-phase terms (``APD = sum_k (N_k / N) APD_k``).
     phases : tuple of int
     z : float
+        ``(ln APD - mean) / sd`` of the matched healthy values.
     label : {"normal", "abnormal"}
     threshold : float
+        The healthy limit of this recording (:meth:`ReferenceModel.healthy_limit`).
+    false_alarm_rate : float
+        The limit's nominal false-alarm rate.
+    false_alarm_interval : (float, float)
+        90 % interval of its actual false-alarm rate (it is estimated from
+        ``limit_subjects`` healthy subjects).
+    limit_subjects : int
     baselines : dict
         Eq. (3) template differences, normalised like the APD.
-    constraint_theta_deg : tuple of float or None
-        Eq. (10) constraint angle per phase.
-    step1_n_rbf : tuple of int
+    constraint_theta_deg : tuple of float
+        The cohort constraint angle per phase used for the APD.
+    constraint_ci_deg : tuple of float
+        Per phase, the half-width of the 95 % bootstrap interval of the
+        constraint direction seen in the subject's own data
+        (:func:`gaitcli.identifiability.phase_identifiability`).
+    identifiable : tuple of bool
+        Per phase, whether the subject's own data would identify the
+        constraint (narrow interval and several speeds).
     personal : PersonalReference or None
         The personal healthy reference (issue #22, :mod:`gaitcli.personal`);
         None when not computed (recordings at different frame rates, or rows
@@ -335,9 +361,13 @@ class SubjectScore(ScoreRow):
     z: float
     label: str
     threshold: float
+    false_alarm_rate: float
+    false_alarm_interval: tuple[float, float]
+    limit_subjects: int
     baselines: dict[str, float]
-    constraint_theta_deg: tuple[float | None, ...]
-    step1_n_rbf: tuple[int, ...]
+    constraint_theta_deg: tuple[float, ...]
+    constraint_ci_deg: tuple[float, ...]
+    identifiable: tuple[bool, ...]
     personal: PersonalReference | None = None
 
     def to_json(self) -> dict:
@@ -346,8 +376,10 @@ class SubjectScore(ScoreRow):
             "subject": self.subject, "side": self.side, "group": self.group, "n_cycles": self.n_cycles,
             "n_samples": self.n_samples, "apd": self.apd, "apd_ci": list(self.apd_ci),
             "apd_phase": list(self.apd_phase), "phases": list(self.phases), "z": self.z, "label": self.label,
-            "threshold": self.threshold, "baselines": dict(self.baselines),
-            "constraint_theta_deg": list(self.constraint_theta_deg), "step1_n_rbf": list(self.step1_n_rbf),
+            "threshold": self.threshold, "false_alarm_rate": self.false_alarm_rate,
+            "false_alarm_interval": list(self.false_alarm_interval), "limit_subjects": self.limit_subjects,
+            "baselines": dict(self.baselines), "constraint_theta_deg": list(self.constraint_theta_deg),
+            "constraint_ci_deg": list(self.constraint_ci_deg), "identifiable": list(self.identifiable),
             "files": list(self.files), "file_sha256": list(self.file_sha256), "pipeline": self.pipeline,
             "gait": self.gait.to_json(), "model_sha256": self.model_sha256, "version": self.version,
         }
@@ -370,7 +402,7 @@ class SubjectScore(ScoreRow):
         where = f"line {line}"
         _check_fields(row, FIELDS, file, line)
         k = len(row["phases"])
-        for key in ("apd_phase", "constraint_theta_deg", "step1_n_rbf"):
+        for key in ("apd_phase", "constraint_theta_deg", "constraint_ci_deg", "identifiable"):
             if len(row[key]) != k:
                 raise GaitDataError(f"{len(row[key])} {key} values for {k} phases; expected one per phase",
                                     file=file, where=where)
@@ -389,8 +421,12 @@ class SubjectScore(ScoreRow):
             n_samples=row["n_samples"], apd=float(row["apd"]), apd_ci=(float(low), float(high)),
             apd_phase=tuple(float(v) for v in row["apd_phase"]), phases=tuple(row["phases"]),
             z=float("nan") if row["z"] is None else float(row["z"]), label=row["label"],
-            threshold=float(row["threshold"]), baselines={k: float(v) for k, v in row["baselines"].items()},
-            constraint_theta_deg=tuple(row["constraint_theta_deg"]), step1_n_rbf=tuple(row["step1_n_rbf"]),
+            threshold=float(row["threshold"]), false_alarm_rate=float(row["false_alarm_rate"]),
+            false_alarm_interval=tuple(float(v) for v in row["false_alarm_interval"]),
+            limit_subjects=row["limit_subjects"], baselines={k: float(v) for k, v in row["baselines"].items()},
+            constraint_theta_deg=tuple(float(v) for v in row["constraint_theta_deg"]),
+            constraint_ci_deg=tuple(float(v) for v in row["constraint_ci_deg"]),
+            identifiable=tuple(row["identifiable"]),
             files=tuple(row["files"]), file_sha256=tuple(row["file_sha256"]), pipeline=row["pipeline"], gait=gait,
             model_sha256=row["model_sha256"], version=row["version"], personal=personal,
         )
@@ -523,7 +559,7 @@ def score_subject(model: ReferenceModel, samples: Samples, *, subject: str, side
                   gait: GaitSummary | None = None, files: tuple[str, ...] = (), file_sha256: tuple[str, ...] = (),
                   model_sha256: str = "", n_boot: int = 500, seed: int = 0,
                   rate_hz: float | None = None) -> SubjectScore:
-    """Algorithm 2 for one subject and side against a fitted reference model.
+    """Score one subject and side against a fitted reference model (module docstring).
 
     Parameters
     ----------
@@ -539,35 +575,37 @@ def score_subject(model: ReferenceModel, samples: Samples, *, subject: str, side
         Provenance of the recordings.
     model_sha256 : str, optional
         The model file's digest, recorded in the row.
+    n_boot, seed : int
+        Bootstrap draws and seed of the APD interval and the identifiability measure.
     rate_hz : float, optional
         Frame rate of the recordings; given, the row carries the personal
         healthy reference (issue #22), computed after and apart from the APD.
     """
     model.check_is_fitted()
-    fits = fit_phases(samples, model.step1, model.score_n_rbf_, prior=model.policy_.predict)
     sigma2 = model.sigma2_ref_
-    apd = approximate_policy_difference(fits, model.policy_.predict, sigma2)
+    apd = cohort_policy_difference(samples, model.policy_.predict, model.constraint_, sigma2)
     ci = bootstrap_ci(apd, sigma2, n_boot=n_boot, seed=seed)
-    baselines = {
-        "linear": template_difference(fits, model.linear_.predict, sigma2).value,
-        "rbf": template_difference(fits, model.rbf_.predict, sigma2).value,
-    }
-    cal = model.calibration_
+    limit = model.healthy_limit(samples)
+    spread = speed_spread(samples.cycle)
+    inner = samples.interior_mask()
+    ident = [phase_identifiability(samples.X[m], samples.U[m], samples.cycle[m], spread=spread, phase=k, seed=seed)
+             for k, m in ((k, inner & (samples.phase == k)) for k in apd.phases)]
+    baselines = {"linear": template_difference(samples, model.linear_.predict, sigma2).value,
+                 "rbf": template_difference(samples, model.rbf_.predict, sigma2).value}
     if gait is None:
         curves, starts = cycle_curves(samples, CURVE_POINTS)
         gait = GaitSummary(np.round(curves, CURVE_DECIMALS), starts, (), (), "right" if side == "left" else "left",
                            apd.n_cycles, apd.n_cycles, ())
     return SubjectScore(
         subject=subject, side=side, group=group, n_cycles=apd.n_cycles, n_samples=apd.n_samples, apd=apd.value,
-        apd_ci=ci, apd_phase=apd.phase_values, phases=apd.phases, z=cal.z(apd.value), label=cal.label(apd.value),
-        threshold=cal.threshold, baselines=baselines,
-        constraint_theta_deg=tuple(
-            None if f.constraint.theta is None else float(np.rad2deg(f.constraint.theta)) for f in fits
-        ),
-        step1_n_rbf=tuple(f.component.n_rbf for f in fits),
+        apd_ci=ci, apd_phase=apd.phase_values, phases=apd.phases, z=limit.z(apd.value), label=limit.label(apd.value),
+        threshold=limit.threshold, false_alarm_rate=limit.alpha, false_alarm_interval=limit.fa_interval,
+        limit_subjects=limit.n, baselines=baselines,
+        constraint_theta_deg=tuple(model.constraint_[k].theta_deg for k in apd.phases),
+        constraint_ci_deg=tuple(r.constraint_ci_deg for r in ident), identifiable=tuple(r.identifiable for r in ident),
         files=tuple(files), file_sha256=tuple(file_sha256), pipeline=model.pipeline.to_dict(), gait=gait,
         model_sha256=model_sha256,
-        personal=None if rate_hz is None else personal_reference(samples, fits, model.policy_.predict,
+        personal=None if rate_hz is None else personal_reference(samples, model.constraint_, model.policy_.predict,
                                                                  np.asarray(model.curves_["mean"]), rate_hz)[0],
     )
 

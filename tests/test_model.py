@@ -45,7 +45,28 @@ def test_fit_learns_every_subset_and_calibrates(model, cohort):
     assert np.all(apds > 0) and np.all(np.isfinite(apds))
     cal = model.calibration_
     assert cal.mean_log == pytest.approx(np.log(apds).mean())
-    assert cal.threshold == pytest.approx(np.exp(np.log(apds).mean() + 2 * np.log(apds).std(ddof=1)))
+    # the 5 % one-sided normal prediction limit of 3 values: t_{2, 0.95} = 2.919986 (tables), sqrt(1 + 1/3)
+    assert cal.threshold == pytest.approx(np.exp(np.log(apds).mean() + 2.919986 * np.sqrt(4 / 3)
+                                                 * np.log(apds).std(ddof=1)), rel=1e-6)
+    # each leave-one-subject-out APD, recomputed here: |N_-i (u - pi_-i(x))|^2 over the subject's samples, with
+    # the policy re-solved without it and the cohort constraint from the other subjects' task directions
+    for i, row in enumerate(model.loso_):
+        own = cohort.select(cohort.subject == cohort.subjects.index(row["subject"]))
+        pi_minus = model.policy_.without(i)
+        sq = []
+        for k in (1, 2, 3):
+            theta = np.deg2rad([r["theta_deg"][k - 1] for j, r in enumerate(model.loso_) if j != i])
+            a = np.array([np.cos(theta), np.sin(theta)]).T
+            e = np.linalg.eigh(a.T @ a)[1][:, -1]  # mean direction, sign-free
+            N = np.eye(2) - np.outer(e, e)
+            m = own.phase == k
+            d = (own.U[m] - pi_minus.predict(own.X[m])) @ N.T
+            sq.append(np.einsum("nd,nd->n", d, d))
+        assert row["apd"] == pytest.approx(np.concatenate(sq).mean() / model.sigma2_ref_, rel=1e-9)
+        assert row["apd_phase"] == pytest.approx([s.mean() / model.sigma2_ref_ for s in sq], rel=1e-9)
+    # the cohort constraint of each phase is the mean of all task directions
+    for k, c in model.constraint_.items():
+        assert c.n == 3 and 0 <= c.theta_deg < 180 and c.sd_deg < 30
     # sigma^2_ref is the total (population) variance of pi_ref over the training states
     P = model.predict(cohort.X)
     assert model.sigma2_ref_ == pytest.approx(np.sum((P - P.mean(0)) ** 2) / P.shape[0], rel=1e-9)
@@ -63,7 +84,10 @@ def test_save_load_roundtrip_and_byte_identical(model, cohort, tmp_path):
     np.testing.assert_array_equal(loaded.linear_.predict(X), model.linear_.predict(X))
     np.testing.assert_array_equal(loaded.rbf_.predict(X), model.rbf_.predict(X))
     assert loaded.calibration_.threshold == pytest.approx(model.calibration_.threshold)
-    assert loaded.score_n_rbf_ == model.score_n_rbf_
+    assert {k: c.theta_deg for k, c in loaded.constraint_.items()} == {k: c.theta_deg for k, c in model.constraint_.items()}
+    np.testing.assert_array_equal(loaded.loso_cycles_.to_array(), model.loso_cycles_.to_array())
+    half = cohort.select(cohort.subject == 0)
+    assert loaded.healthy_limit(half).threshold == model.healthy_limit(half).threshold
     with zipfile.ZipFile(a) as zf:
         assert not any(n.endswith(".pkl") for n in zf.namelist())
         meta = json.loads(zf.read("meta.json"))
@@ -101,7 +125,7 @@ def _edit(meta, path, value):
     node = meta
     *parents, last = path.split(".")
     for p in parents:
-        node = node[p]
+        node = node[int(p)] if isinstance(node, list) else node[p]
     node[last] = value
 
 
@@ -111,7 +135,11 @@ def _edit(meta, path, value):
         ("sigma2_ref", -1.0, "sigma2_ref"),
         ("calibration.sd_log", 1e300, "calibration.sd_log"),
         ("calibration.sd_log", 0.0, "calibration.sd_log"),
-        ("score_n_rbf.1", 200000, "score_n_rbf.1"),
+        ("calibration.alpha", 0.9, "calibration.alpha"),
+        ("calibration.n", 1, "calibration.n"),
+        ("constraints.0.sd_deg", -1.0, "constraints.0.sd_deg"),
+        ("constraints.1.A", [1.0, 1.0], "constraints.1.A"),
+        ("constraints", [], "constraints"),
         ("params.side", "middle", "params.side"),
         ("calibration.loso", [], "calibration.loso"),
         ("params.pipeline.phases", {"name": "table9"}, "params"),

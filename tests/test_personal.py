@@ -18,12 +18,12 @@ import pytest
 from scipy.integrate import solve_ivp
 from typer.testing import CliRunner
 
-from gaitcli.apd import approximate_policy_difference, fit_phases
+from gaitcli.apd import cohort_policy_difference
 from gaitcli.cli import app
 from gaitcli.dataset import InputFile
 from gaitcli.kinematics import flexion_from_state
 from gaitcli.model import ReferenceModel
-from gaitcli.personal import POOR_RATIO, PersonalReference, personal_trajectory, template_rms
+from gaitcli.personal import PersonalReference, personal_trajectory, template_rms
 from gaitcli.samples import Samples, collect_samples
 from gaitcli.scoring import SubjectScore, score_legs
 from gaitcli.sim_patterns import parse_pattern
@@ -126,7 +126,7 @@ def _block(**kw):
     base = dict(phases=(1, 2, 3), rms_deg=((1.04, 0.3), (3.0, 18.26), (0.5, 0.2)),
                 mean_diff_deg=((0.2, 0.1), (1.0, -17.96), (0.0, 0.0)),
                 end_diff_deg=((-2.04, 0.0), (0.5, -25.06), (0.0, 0.3)),
-                template_rms_deg=((2.0, 3.0), (4.0, 20.0), (1.0, 14.0)), constraint_ratio=(0.05, 0.02, 0.03),
+                template_rms_deg=((2.0, 3.0), (4.0, 20.0), (1.0, 14.0)),
                 curve_deg=np.zeros((101, 2)))
     return PersonalReference(**(base | kw))
 
@@ -138,12 +138,10 @@ def test_sentence_says_the_largest_difference_with_the_rounded_numbers():
                             "difference).")
     back = PersonalReference.from_json(json.loads(json.dumps(b.to_json())))
     assert back.sentence() == b.sentence() and back.rms_deg[1] == (3.0, 18.3)
-    poor = _block(constraint_ratio=(0.05, POOR_RATIO + 0.1, 0.03))
-    assert poor.poorly_determined == (2,)
-    assert poor.sentence() == ("In phase 1 the hip is as flexed on average but with a different shape than a healthy "
-                               "walker's would be at this speed and step, and 2.0 deg less flexed at the end of the "
-                               "phase (1.0 deg RMS difference; phase 2 left out: its constraint is poorly "
-                               "determined).")  # the 18.3 deg of phase 2 is not named
+    small = _block(rms_deg=((1.04, 0.3), (0.2, 0.1), (0.5, 0.2)))
+    assert small.sentence() == ("In phase 1 the hip is as flexed on average but with a different shape than a "
+                                "healthy walker's would be at this speed and step, and 2.0 deg less flexed at the end "
+                                "of the phase (1.0 deg RMS difference).")
     assert _block(rms_deg=((0.4, 0.3),) * 3).sentence().startswith("In every phase hip and knee move within 1.0")
     tampered = b.to_json() | {"sentence": "In phase 2 the knee is fine."}
     with pytest.raises(ValueError, match="sentence"):
@@ -158,7 +156,7 @@ def test_sentence_says_the_largest_difference_with_the_rounded_numbers():
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
     root = tmp_path_factory.mktemp("personal")
-    simulate_dataset(root / "ref", subjects=["S1", "S2", "S3"], cadences=(95, 125), n_cycles=6, seed=2)
+    simulate_dataset(root / "ref", subjects=["S1", "S2", "S3"], cadences=(85, 135), n_cycles=6, seed=2)
     path = root / "m.gaitref"
     res = runner.invoke(app, ["train", str(root / "ref"), "-o", str(path), "--side", "left", "--rbf-step1", "10",
                               "--rbf-step2", "20", "--jobs", "1"])
@@ -190,7 +188,6 @@ def rows(trained):
 def test_healthy_slow_subject_matches_their_personal_reference_better_than_the_template(rows):
     row = rows[("healthy", 85)][0]
     p = row.personal
-    assert p.poorly_determined == ()
     personal, template = np.asarray(p.rms_deg), np.asarray(p.template_rms_deg)
     assert personal.max() < 2.0  # deg, every phase and joint
     assert (np.linalg.norm(personal, axis=1) < np.linalg.norm(template, axis=1)).all()
@@ -198,13 +195,13 @@ def test_healthy_slow_subject_matches_their_personal_reference_better_than_the_t
 
 
 @pytest.mark.slow
-def test_healthy_fast_subject_flags_the_phase_whose_constraint_is_not_identified(rows):
-    """At 135 spm the 6-cycle Eq. (10) estimate of phase 2 is poorly determined: flagged and left out of words."""
+def test_healthy_fast_subject_matches_their_personal_reference_better_than_the_template(rows):
+    """At 135 spm too (the cohort constraint, not a 6-cycle Eq. (10) estimate, which missed phase 2 by 17-45 deg)."""
     p = rows[("healthy", 135)][0].personal
-    assert p.poorly_determined == (2,)
-    assert "phase 2 left out" in p.sentence()
-    assert max(p.rms_deg[0]) < 2.0  # stance: within 2 deg
-    assert np.linalg.norm(p.rms_deg[0]) < np.linalg.norm(p.template_rms_deg[0])
+    personal, template = np.asarray(p.rms_deg), np.asarray(p.template_rms_deg)
+    print("135 spm personal", personal.round(2).tolist(), "template", template.round(2).tolist())
+    assert personal.max() < 2.0
+    assert (np.linalg.norm(personal, axis=1) < np.linalg.norm(template, axis=1)).all()
 
 
 @pytest.mark.slow
@@ -235,10 +232,9 @@ def test_apd_and_label_do_not_change(rows, trained):
     _, _, model = trained
     row, legs = rows[("healthy", 85)]
     s = collect_samples(legs)
-    fits = fit_phases(s, model.step1, model.score_n_rbf_, prior=model.policy_.predict)
-    apd = approximate_policy_difference(fits, model.policy_.predict, model.sigma2_ref_)
+    apd = cohort_policy_difference(s, model.policy_.predict, model.constraint_, model.sigma2_ref_)
     assert row.apd == apd.value and row.apd_phase == apd.phase_values
-    assert row.label == model.calibration_.label(apd.value)
+    assert row.label == model.healthy_limit(s).label(apd.value)
     line = row.to_json()
     old = {k: v for k, v in line.items() if k != "personal"}  # a row written before issue #22
     back = SubjectScore.from_json(json.loads(json.dumps(old)), file="t", line=1)

@@ -17,6 +17,7 @@ import numpy as np
 from gaitcli import __version__
 from gaitcli.dataset import sha256_file
 from gaitcli.errors import GaitUsageError
+from gaitcli.calibration import limit_factor
 from gaitcli.report import _words
 from gaitcli.report._content import (
     Assessment, FileRecord, HealthyBand, ModelInfo, PhaseResult, Report, SubjectSection,
@@ -30,11 +31,12 @@ def model_info(model, model_path: str | Path) -> ModelInfo:
     spec = model.pipeline.phase_spec
     names = _words.phase_names(spec, model.n_phases_)
     cal = model.calibration_
+    factor = limit_factor(cal.n, cal.alpha)
     bands = tuple(
-        HealthyBand.from_values(k, names[k - 1], [r["apd_phase"][k - 1] for r in model.loso_], cal.z_threshold)
+        HealthyBand.from_values(k, names[k - 1], [r["apd_phase"][k - 1] for r in model.loso_], factor)
         for k in range(1, model.n_phases_ + 1)
     )
-    overall = HealthyBand(0, "all phases", tuple(cal.loso_apd), cal.mean_log, cal.sd_log, cal.z_threshold)
+    overall = HealthyBand.from_values(0, "all phases", [r["apd"] for r in model.loso_], factor)
     return ModelInfo(
         file=FileRecord(str(model_path), sha256_file(model_path)),
         version=str(meta.get("gaitcli_version", "")),
@@ -46,6 +48,7 @@ def model_info(model, model_path: str | Path) -> ModelInfo:
         cohort_cycles=int(model.cohort_["n_cycles"]),
         cohort_samples=int(model.cohort_["n_samples"]),
         overall=overall,
+        alpha=cal.alpha,
         bands=bands,
         curve_mean=np.asarray(model.curves_["mean"]),
         curve_sd=np.asarray(model.curves_["sd"]),

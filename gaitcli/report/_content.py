@@ -20,9 +20,12 @@ from gaitcli.scoring import SubjectScore
 class HealthyBand:
     """Healthy range of an APD (overall or one phase) from the model's leave-one-subject-out scores.
 
-    The band is ``exp(mean +- z_threshold * sd)`` of the natural logarithms of
-    the healthy values, the rule of :class:`gaitcli.scoring.Calibration`; for
-    the overall APD its upper end is the calibration threshold.
+    The band is ``exp(mean +- factor * sd)`` of the natural logarithms of the
+    healthy values of whole training recordings, ``factor`` that of the
+    prediction limit at the model's false-alarm rate
+    (:func:`gaitcli.calibration.limit_factor`).  It describes the cohort; a
+    score's label uses the limit matched to its own recording
+    (``SubjectScore.threshold``).
 
     Attributes
     ----------
@@ -32,7 +35,8 @@ class HealthyBand:
     values : tuple of float
         The healthy leave-one-subject-out values.
     mean_log, sd_log : float
-    z_threshold : float
+    factor : float
+        SDs of the band's half-width.
     """
 
     phase: int
@@ -40,21 +44,21 @@ class HealthyBand:
     values: tuple[float, ...]
     mean_log: float
     sd_log: float
-    z_threshold: float
+    factor: float
 
     @classmethod
-    def from_values(cls, phase: int, name: str, values: list[float], z_threshold: float) -> "HealthyBand":
+    def from_values(cls, phase: int, name: str, values: list[float], factor: float) -> "HealthyBand":
         logs = np.log(np.asarray(values, dtype=float))
         sd = float(logs.std(ddof=1)) if logs.size > 1 else float("nan")
-        return cls(phase, name, tuple(float(v) for v in values), float(logs.mean()), sd, z_threshold)
+        return cls(phase, name, tuple(float(v) for v in values), float(logs.mean()), sd, factor)
 
     @property
     def low(self) -> float:
-        return float(np.exp(self.mean_log - self.z_threshold * self.sd_log))
+        return float(np.exp(self.mean_log - self.factor * self.sd_log))
 
     @property
     def high(self) -> float:
-        return float(np.exp(self.mean_log + self.z_threshold * self.sd_log))
+        return float(np.exp(self.mean_log + self.factor * self.sd_log))
 
     @property
     def typical(self) -> float:
@@ -148,7 +152,9 @@ class ModelInfo:
     cohort_subjects : tuple of str
     cohort_cycles, cohort_samples : int
     overall : HealthyBand
-        Healthy band of the overall APD (upper end = the threshold).
+        Healthy band of the overall APD of whole training recordings.
+    alpha : float
+        The model's false-alarm rate of the healthy limit.
     bands : tuple of HealthyBand
         Healthy band of each phase.
     curve_mean, curve_sd : ndarray (101, 2)
@@ -169,6 +175,7 @@ class ModelInfo:
     cohort_cycles: int
     cohort_samples: int
     overall: HealthyBand
+    alpha: float
     bands: tuple[HealthyBand, ...]
     curve_mean: np.ndarray
     curve_sd: np.ndarray

@@ -157,7 +157,7 @@ def _about(report: Report) -> str:
     names = "; ".join(f"phase {k}: {n}" for k, n in enumerate(report.model.phase_names, 1))
     return ('<section data-section="about"><h2>How to read this report</h2>'
             f"<p>{escape(_words.APD_EXPLANATION)}</p>"
-            f"<p>{escape(_words.Z_EXPLANATION.format(z=report.model.overall.z_threshold))}</p>"
+            f"<p>{escape(_words.Z_EXPLANATION.format(alpha=100 * report.model.alpha))}</p>"
             f"<p>{escape(_words.BASELINE_EXPLANATION)}</p>"
             f"<p>The gait cycle runs from heel strike to the next heel strike of the same foot and is split into "
             f"phases ({escape(names)}).</p></section>")

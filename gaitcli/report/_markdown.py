@@ -77,7 +77,7 @@ def render_markdown(report: Report) -> str:
            *(["## Not assessable", "", _words.NOT_ASSESSABLE_EXPLANATION, "",
               _table(_tables.not_assessable(report)), ""] if report.not_assessable else []),
            "## How to read this report", "", _words.APD_EXPLANATION, "",
-           _words.Z_EXPLANATION.format(z=info.overall.z_threshold), "", _words.BASELINE_EXPLANATION, "",
+           _words.Z_EXPLANATION.format(alpha=100 * info.alpha), "", _words.BASELINE_EXPLANATION, "",
            f"The gait cycle runs from heel strike to the next heel strike of the same foot ({names}).", ""]
     for s in report.sections:
         out += _section(s)

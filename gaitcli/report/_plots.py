@@ -97,14 +97,16 @@ def phase_bars(section: SubjectSection, info: ModelInfo) -> Plot:
                    label="healthy range" if i == 0 else None)
         ax.plot(np.full(len(band.values), i - 0.38), band.values, "_", color="#7F7F7F", markersize=7,
                 label="healthy subjects (left out)" if i == 0 else None)
-    ax.hlines(info.overall.high, len(bands) - 1.43, len(bands) - 0.57, colors=ABOVE, linestyles="--",
-              label=f"threshold {_words.num(info.overall.high)}")
     for j, (a, row) in enumerate(zip(assessments, values)):
         x = np.arange(len(bands)) - 0.35 + width * (j + 0.5)
         ax.bar(x, np.asarray(row) - bottom, bottom=bottom, width=width * 0.9,
                color=SESSION_COLOURS[j % len(SESSION_COLOURS)], label=a.title if n > 1 else "this person", zorder=2)
-        for xi, v, band in zip(x, row, bands):
-            above = np.isfinite(band.sd_log) and v > band.high
+        # the label's limit is the recording's own (matched to its cycles and speed), drawn over its overall bar
+        ax.hlines(a.score.threshold, x[-1] - width / 2, x[-1] + width / 2, colors=ABOVE, linestyles="--", zorder=3,
+                  label="healthy limit of the recording" if j == 0 else None)
+        limits = [band.high if np.isfinite(band.sd_log) else np.inf for band in bands[:-1]] + [a.score.threshold]
+        for xi, v, limit in zip(x, row, limits):
+            above = v > limit
             ax.annotate(_words.num(v), (xi, v), xytext=(0, 2), textcoords="offset points", ha="center",
                         va="bottom", fontsize=7.5, color=ABOVE if above else "#222222",
                         fontweight="bold" if above else "normal")
@@ -265,13 +267,14 @@ def trend(section: SubjectSection, info: ModelInfo) -> Plot:
     high = np.array([a.score.apd_ci[1] for a in section.assessments])
     if np.isfinite(info.overall.sd_log):
         ax.axhspan(info.overall.low, info.overall.high, color=BAND, zorder=1, label="healthy range")
-    ax.axhline(info.overall.high, color=ABOVE, linestyle="--", label=f"threshold {_words.num(info.overall.high)}")
+    limits = np.array([a.score.threshold for a in section.assessments])
+    ax.plot(x, limits, "--", color=ABOVE, marker="_", markersize=14, label="healthy limit of each recording")
     ax.errorbar(x, apd, yerr=[apd - low, high - apd], fmt="o-", color=SESSION_COLOURS[0], capsize=4,
                 label="APD with 95 % interval")
     for xi, v in zip(x, apd):
         ax.annotate(_words.num(v), (xi, v), xytext=(6, 4), textcoords="offset points", fontsize=8)
     ax.set_yscale("log")
-    span = [*low, *high, info.overall.high] + ([info.overall.low] if np.isfinite(info.overall.sd_log) else [])
+    span = [*low, *high, *limits] + ([info.overall.low, info.overall.high] if np.isfinite(info.overall.sd_log) else [])
     ax.set_ylim(min(span) / 1.6, max(span) * 1.6)
     ax.set_xticks(x, [a.title for a in section.assessments], fontsize=8.5)
     ax.set_xlim(-0.5, len(x) - 0.5)
@@ -282,5 +285,5 @@ def trend(section: SubjectSection, info: ModelInfo) -> Plot:
         _png(fig),
         f"APD over sessions of {section.subject} {section.side}",
         "APD of each session (points, with the 95 % bootstrap interval over cycles) against the healthy range "
-        "(grey) and the threshold above which gait is labelled abnormal (dashed).",
+        "(grey) and each recording's healthy limit, above which gait is labelled abnormal (dashed).",
     )

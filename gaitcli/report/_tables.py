@@ -64,12 +64,15 @@ def scores(a: Assessment) -> Table:
         ("APD", _words.num(a.score.apd)),
         ("95 % interval (bootstrap)", _words.ci(*a.score.apd_ci)),
         ("z (healthy SDs, log scale)", _words.signed(a.score.z)),
-        ("Healthy threshold", _words.num(a.score.threshold)),
+        ("Healthy limit of this recording", _words.num(a.score.threshold)),
+        ("False alarms of the limit", f"{100 * a.score.false_alarm_rate:g} % nominal; actual "
+                                      f"{_words.ci(100 * a.score.false_alarm_interval[0], 100 * a.score.false_alarm_interval[1])}"
+                                      f" % (90 % interval, {a.score.limit_subjects} healthy subjects)"),
         ("Result", a.score.label),
         ("Cycles / samples scored", f"{a.score.n_cycles} / {a.score.n_samples}"),
     ]
     rows += [(f"Baseline: {_words.BASELINE_NAMES.get(k, k)}", _words.num(v)) for k, v in sorted(a.score.baselines.items())]
-    keys = ["apd", "apd_ci", "z", "threshold", "label", "counts"] + [f"baseline_{k}" for k in sorted(a.score.baselines)]
+    keys = ["apd", "apd_ci", "z", "threshold", "false_alarms", "label", "counts"] + [f"baseline_{k}" for k in sorted(a.score.baselines)]
     return Table(("Measure", "Value"), tuple(rows), ("measure", "value"), tuple(keys))
 
 
@@ -77,11 +80,19 @@ def phases(a: Assessment) -> Table:
     """APD of each phase beside the healthy range."""
     rows = tuple(
         (str(p.phase), p.name, _words.num(p.apd), _words.ci(p.band.low, p.band.high), _words.signed(p.z),
-         _status(p.apd, p.band))
-        for p in a.phases
+         _status(p.apd, p.band), _identified(a, i))
+        for i, p in enumerate(a.phases)
     )
-    return Table(("Phase", "Name", "APD", "Healthy range", "z", "Status"), rows,
-                 ("phase", "name", "apd_phase", "healthy", "z_phase", "status"))
+    return Table(("Phase", "Name", "APD", "Healthy range", "z", "Status", "Constraint (cohort's; own data)"), rows,
+                 ("phase", "name", "apd_phase", "healthy", "z_phase", "status", "constraint"))
+
+
+def _identified(a: Assessment, i: int) -> str:
+    """The cohort constraint angle used, and whether this person's own data would identify it."""
+    s = a.score
+    own = (f"identified (±{s.constraint_ci_deg[i]:.1f} deg)" if s.identifiable[i]
+           else f"not identified (±{s.constraint_ci_deg[i]:.1f} deg)")
+    return f"{s.constraint_theta_deg[i]:.1f} deg; {own}"
 
 
 def spatiotemporal(a: Assessment) -> Table:
@@ -111,8 +122,9 @@ def model(info: ModelInfo, report: Report) -> Table:
                             f"{info.cohort_cycles} cycles, {info.cohort_samples} samples"),
         ("Phase model", f"{info.phases_spec}: " + "; ".join(f"{k} {n}" for k, n in enumerate(info.phase_names, 1))),
         ("Legs / event detection", f"{info.side} / {info.events}"),
-        ("Healthy threshold", f"{_words.num(info.overall.high)} (exp(mean + {info.overall.z_threshold:g} SD) of "
-                              f"the log leave-one-subject-out APDs)"),
+        ("Healthy limit, whole training recordings", f"{_words.num(info.overall.high)} (prediction limit at "
+                                                     f"{100 * info.alpha:g} % false alarms from the leave-one-subject-out "
+                                                     "APDs; each score's limit is matched to its own recording)"),
         ("Report made with gaitcli", report.software_version),
         ("Report date", report.date),
     )
@@ -137,21 +149,20 @@ def cycle_counts(a: Assessment) -> str:
 def personal(a: Assessment) -> Table:
     """Issue #22: per phase, the difference from the personal healthy reference and from the cohort template."""
     p = a.score.personal
-    poor = set(p.poorly_determined)
 
     def deg(v: float) -> str:
         return f"{v:.1f}"
 
     rows = tuple(
         (str(k), deg(r[0]), deg(r[1]), f"{m[0]:+.1f}", f"{m[1]:+.1f}", f"{e[0]:+.1f}", f"{e[1]:+.1f}", deg(t[0]),
-         deg(t[1]), "poorly determined" if k in poor else "well determined")
+         deg(t[1]))
         for k, r, m, e, t in zip(p.phases, p.rms_deg, p.mean_diff_deg, p.end_diff_deg, p.template_rms_deg)
     )
     return Table(("Phase", "Hip RMS (deg)", "Knee RMS (deg)", "Hip mean (deg)", "Knee mean (deg)",
                   "Hip at phase end (deg)", "Knee at phase end (deg)", "Hip RMS vs cohort mean (deg)",
-                  "Knee RMS vs cohort mean (deg)", "Constraint"), rows,
+                  "Knee RMS vs cohort mean (deg)"), rows,
                  ("phase", "hip_rms", "knee_rms", "hip_mean", "knee_mean", "hip_end", "knee_end", "hip_template",
-                  "knee_template", "constraint"))
+                  "knee_template"))
 
 
 PERSONAL_NOTE = ("Personal healthy reference: this person's own task (speed and step, the task-space part of their "

@@ -29,8 +29,12 @@ APD_EXPLANATION = (
 )
 
 Z_EXPLANATION = (
-    "z tells how many healthy-cohort standard deviations the APD lies above (positive) or below (negative) the "
-    "healthy average, on a logarithmic scale; above the threshold (z above {z:g}) the gait is labelled abnormal."
+    "The healthy limit of a recording comes from the healthy training subjects, each scored without their own data "
+    "on recordings cut like this one (the same number of gait cycles at the same walking speed or speeds): it is "
+    "the value a new healthy person exceeds with probability {alpha:g} % (a prediction limit on the logarithmic "
+    "scale); above it the gait is labelled abnormal. Because it rests on a few healthy people, the actual rate of "
+    "false alarms is uncertain; the table gives its 90 % interval. z tells how many healthy standard deviations "
+    "the APD lies above (positive) or below (negative) the healthy average of those recordings."
 )
 
 BASELINE_EXPLANATION = (
@@ -114,8 +118,8 @@ def headline(*, label: str, apd_ci: tuple[float, float], threshold: float, phase
     """The plain-words verdict of an assessment, from the numbers of the APD-per-phase bars.
 
     Each phase is judged against healthy people in the same phase: the grey
-    band of the bars, whose upper limit is ``exp(mean + z_threshold SD)`` of the
-    healthy log values.  A phase is *above* when its APD exceeds that limit (the
+    band of the bars, whose upper limit is ``exp(mean + factor SD)`` of the
+    healthy log values (:class:`gaitcli.report._content.HealthyBand`).  A phase is *above* when its APD exceeds that limit (the
     bars print its value in bold red), and *most* above is the largest ratio
     ``APD_k / upper limit_k``, the gap between bar and band on the log axis.
     The phase with the largest APD is not necessarily the most deviant one

@@ -1,0 +1,72 @@
+"""Identifiability of the phase constraint and the cohort-constraint term (gaitcli.identifiability, gaitcli.apd)."""
+
+import numpy as np
+import pytest
+
+from gaitcli.apd import projected_difference
+from gaitcli.identifiability import cohort_constraint, phase_identifiability, speed_spread
+
+THETA = 60.0  # planted constraint row angle, degrees
+
+
+def _planted(speeds, n_cycles=15, noise=0.05, seed=0):
+    """u = A^+ b + N pi(x) on a loop of states; b scales with the cycle's speed; cycle length ~ 1/speed."""
+    rng = np.random.default_rng(seed)
+    a = np.array([np.cos(np.deg2rad(THETA)), np.sin(np.deg2rad(THETA))])
+    N = np.eye(2) - np.outer(a, a)
+    X, U, C = [], [], []
+    for c in range(n_cycles):
+        s = speeds[c % len(speeds)] * (1 + 0.01 * rng.normal())
+        phi = np.linspace(0, 2 * np.pi, int(round(120 / s)), endpoint=False)
+        x = np.column_stack([-1.6 + 0.3 * np.cos(phi), -0.5 + 0.4 * np.sin(phi)])
+        b = s * (2.0 + np.sin(phi))  # task: speed times a shape of the cycle
+        pi = np.column_stack([2.5 * (-1.57 - x[:, 0]), 4.0 * (-0.44 - x[:, 1])])
+        u = b[:, None] * a + pi @ N.T + rng.normal(0, noise, x.shape)
+        X.append(x), U.append(u), C.append(np.full(len(x), c))
+    return np.concatenate(X), np.concatenate(U), np.concatenate(C), N, a
+
+
+def test_one_speed_is_not_identifiable_several_speeds_are():
+    X, U, C, _, _ = _planted([1.0])
+    one = phase_identifiability(X, U, C, spread=speed_spread(C), phase=2)
+    X, U, C, _, _ = _planted([0.7, 1.0, 1.3])
+    many = phase_identifiability(X, U, C, spread=speed_spread(C), phase=2)
+    assert not one.identifiable and many.identifiable
+    # the measure itself, not only the speed rule: the bootstrap interval is wide at one speed, narrow at three
+    assert one.constraint_ci_deg > 20.0
+    assert many.constraint_ci_deg < 2.0
+    assert abs(many.theta_deg - THETA) < 2.0
+    assert many.task_ratio > 10 * max(one.task_ratio, 0.1)
+    assert one.speed_spread < 0.1 < 0.5 < many.speed_spread
+
+
+def test_speed_spread_from_cycle_lengths():
+    C = np.repeat(np.arange(10), [100] * 5 + [130] * 5)
+    assert speed_spread(C) == pytest.approx((130 - 100) / 115)
+    assert speed_spread(np.repeat(np.arange(10), 100)) == 0.0
+    assert speed_spread(np.zeros(50, int)) == 0.0
+
+
+def test_cohort_constraint_is_sign_free_mean_direction():
+    rng = np.random.default_rng(1)
+    ang = np.deg2rad(30 + rng.normal(0, 2, 40))
+    rows = np.column_stack([np.cos(ang), np.sin(ang)]) * rng.choice([-1, 1], 40)[:, None] * rng.uniform(0.5, 2, 40)[:, None]
+    p = cohort_constraint(rows, 1)
+    assert p.theta_deg == pytest.approx(30, abs=1.0)
+    assert p.sd_deg == pytest.approx(2, abs=0.7)
+    # N annihilates the row and keeps its orthogonal complement
+    np.testing.assert_allclose(p.N @ p.A[0], 0, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.matrix_rank(p.N), 1)
+    # wrap-around at 0/180 deg
+    q = cohort_constraint(np.array([[np.cos(np.deg2rad(d)), np.sin(np.deg2rad(d))] for d in (178.0, 2.0)]), 1)
+    assert min(q.theta_deg, 180 - q.theta_deg) < 1e-6 and q.sd_deg == pytest.approx(np.sqrt(2) * 2, rel=1e-6)
+
+
+def test_projected_difference_removes_the_task_exactly():
+    X, U, _, N, _ = _planted([0.7, 1.3], noise=0.0)
+    pi = lambda X: np.column_stack([2.5 * (-1.57 - X[:, 0]), 4.0 * (-0.44 - X[:, 1])])
+    np.testing.assert_allclose(projected_difference(X, U, pi, N), 0.0, atol=1e-20)
+    # another policy: exactly |N (pi - other)|^2, whatever the speed
+    other = lambda X: pi(X) + np.array([1.0, -2.0])
+    d = np.array([1.0, -2.0]) @ N.T
+    np.testing.assert_allclose(projected_difference(X, U, other, N), d @ d, rtol=1e-10)
