@@ -787,7 +787,8 @@ class CalibrationTask:
         samples, _, _ = self.part.load()
         cycles = []
         for (subject, side), pi_minus, N in zip(self.groups, self.minus, self.constraints):
-            own = samples.select((samples.subject == samples.subjects.index(subject)) & (samples.side == side))
+            own = samples.select((samples.subject == samples.subjects.index(subject))
+                                 & (samples.side == side)).interior_samples()  # as scoring does
             ids, local = np.unique(own.cycle, return_inverse=True)
             rows = []
             for k in sorted(N):

@@ -64,6 +64,21 @@ class Samples:
         """:attr:`interior`, all True when unknown."""
         return np.ones(self.n, bool) if self.interior is None else self.interior
 
+    def interior_samples(self) -> "Samples":
+        """The samples the APD is computed on: the interior ones (:attr:`interior`).
+
+        Eq. (11) compares the actions of one phase's constraint; where the
+        derivative window spans a phase switch, ``u`` mixes two constraints'
+        task parts, whose size grows with walking speed.  A phase without any
+        interior sample keeps all of its samples.
+        """
+        keep = self.interior_mask().copy()
+        for k in np.unique(self.phase):
+            m = self.phase == k
+            if not keep[m].any():
+                keep[m] = True
+        return self.select(keep)
+
     def groups(self) -> list[tuple[str, str, int]]:
         """The (subject, side, phase) subsets present, sorted (paper's D_{i,k})."""
         keys = {(self.subjects[s], str(side), int(k)) for s, side, k in zip(self.subject, self.side, self.phase)}
