@@ -62,13 +62,81 @@ class DerivativeFilter:
         return n + 1 - n % 2
 
     def derivative(self, q: np.ndarray, rate_hz: float) -> np.ndarray:
-        """``dq/dt`` along axis 0 (per second), edges by polynomial fit."""
-        from scipy.signal import savgol_filter  # imported here: a failing read stays light
-
+        """``dq/dt`` along axis 0 (per second), edges by polynomial fit (:func:`savgol`)."""
         n = self.window_frames(rate_hz)
         if q.shape[0] < n:
             return np.gradient(q, 1.0 / rate_hz, axis=0)
-        return savgol_filter(q, n, self.order, deriv=1, delta=1.0 / rate_hz, axis=0, mode="interp")
+        return savgol(q, n, self.order, deriv=1, rate_hz=rate_hz)
+
+
+def savgol_weights(window: int, order: int, deriv: int = 0) -> np.ndarray:
+    """Savitzky-Golay weights of every position of one window, shape (window, window).
+
+    Row ``k`` dotted with ``window`` consecutive samples is the ``deriv``-th
+    derivative (per sample) at sample ``k`` of the least-squares polynomial of
+    degree ``order`` through them: with the Vandermonde matrix
+    ``V[j, m] = t_j ** m`` of the centred positions ``t = -h .. h`` and
+    ``P[k, m] = d^deriv/dt^deriv t ** m`` at ``t_k``, the weights are
+    ``P @ pinv(V)`` (the fitted coefficients are ``pinv(V) @ y``).  The middle
+    row is the classical convolution filter; the other rows are the edge
+    fits of :func:`savgol`.
+
+    Parameters
+    ----------
+    window : int
+        Odd window length, more than ``order``.
+    order : int
+        Polynomial degree, at least 0.
+    deriv : int, default=0
+        Derivative order (0 smooths; above ``order`` the weights are 0).
+    """
+    if window % 2 != 1 or not 0 <= order < window or deriv < 0:
+        raise ValueError(f"Savitzky-Golay window {window}, order {order}, deriv {deriv}; "
+                         "expected an odd window > order >= 0 and deriv >= 0")
+    h = max(window // 2, 1)
+    s = np.arange(-(window // 2), window // 2 + 1, dtype=float)[:, None] / h  # t / h in [-1, 1]: well conditioned
+    powers = np.arange(order + 1)
+    vandermonde = s**powers
+    # d^deriv/ds^deriv s^m = m! / (m - deriv)! s^(m - deriv), zero for m < deriv; d/dt = d/ds / h
+    falling = np.array([np.prod(np.arange(m - deriv + 1, m + 1, dtype=float)) for m in powers])
+    derived = np.where(powers >= deriv, falling * s ** np.maximum(powers - deriv, 0), 0.0)
+    q, r = np.linalg.qr(vandermonde)  # pinv(V) = R^-1 Q^T (full column rank)
+    return (derived @ np.linalg.solve(r, q.T)) / float(h) ** deriv
+
+
+def savgol(q: np.ndarray, window: int, order: int, *, deriv: int = 0, rate_hz: float = 1.0) -> np.ndarray:
+    """Savitzky-Golay filter (or derivative) of ``q`` along axis 0, in units per second.
+
+    Every sample at least ``window // 2`` from both ends gets the
+    least-squares polynomial through the window centred on it; the first and
+    last ``window // 2`` samples get the polynomial through the first or last
+    ``window`` samples evaluated at their own position (no padding: scipy's
+    ``savgol_filter(..., mode="interp")``).  The derivative is scaled by
+    ``rate_hz ** deriv``.
+
+    Parameters
+    ----------
+    q : ndarray (n,) or (n, k)
+        Samples; ``n >= window``.
+    window, order, deriv : int
+        See :func:`savgol_weights`.
+    rate_hz : float, default=1.0
+        Sampling rate (the derivative is per second).
+    """
+    q = np.asarray(q, dtype=float)
+    n = q.shape[0]
+    if n < window:
+        raise ValueError(f"{n} samples, expected at least the window of {window}")
+    weights = savgol_weights(window, order, deriv) * rate_hz**deriv
+    h = window // 2
+    columns = q.reshape(n, -1)
+    out = np.empty_like(columns)
+    middle = weights[h][::-1]  # np.convolve flips its kernel
+    for j in range(columns.shape[1]):
+        out[h:n - h, j] = np.convolve(columns[:, j], middle, mode="valid")
+    out[:h] = weights[:h] @ columns[:window]
+    out[n - h:] = weights[h + 1:] @ columns[n - window:]
+    return out.reshape(q.shape)
 
 
 @dataclass(frozen=True)

@@ -14,6 +14,8 @@ from gaitcli.kinematics import (
     foot_position,
     heading_from_quaternion,
     leg_kinematics,
+    savgol,
+    savgol_weights,
     two_link_state,
 )
 
@@ -42,6 +44,90 @@ def test_savgol_derivative_of_sine_matches_closed_form():
     exact = np.column_stack([0.5 * 2 * np.pi * np.cos(2 * np.pi * t), -0.3 * 2 * np.pi * 0.8 * np.sin(2 * np.pi * 0.8 * t)])
     assert DerivativeFilter().window_frames(rate) == 9
     np.testing.assert_allclose(du[10:-10], exact[10:-10], atol=2e-3)
+
+
+def _exact_savgol_weights(window, order, deriv):
+    """The weights of :func:`savgol_weights` in exact rational arithmetic (normal equations, Gauss-Jordan)."""
+    from fractions import Fraction
+
+    h = window // 2
+    t = [Fraction(j) for j in range(-h, h + 1)]
+    n = order + 1
+    v = [[tj**m for m in range(n)] for tj in t]
+    a = [[sum(row[i] * row[k] for row in v) for k in range(n)] + [Fraction(int(i == k)) for k in range(n)]
+         for i in range(n)]
+    for c in range(n):
+        a[c] = [x / a[c][c] for x in a[c]]
+        for r in range(n):
+            if r != c:
+                a[r] = [x - a[r][c] * y for x, y in zip(a[r], a[c])]
+    inv = [row[n:] for row in a]
+    pinv = [[sum(inv[m][k] * v[j][k] for k in range(n)) for j in range(window)] for m in range(n)]
+
+    def d_power(m, tk):  # d^deriv/dt^deriv t^m at tk
+        if m < deriv:
+            return Fraction(0)
+        c = Fraction(1)
+        for f in range(m - deriv + 1, m + 1):
+            c *= f
+        return c * tk ** (m - deriv)
+
+    return np.array([[float(sum(d_power(m, tk) * pinv[m][j] for m in range(n))) for j in range(window)] for tk in t])
+
+
+@pytest.mark.parametrize("window,order,deriv", [(5, 2, 0), (9, 3, 1), (9, 5, 1), (21, 5, 0), (21, 3, 2), (31, 6, 2)])
+def test_savgol_weights_match_exact_least_squares(window, order, deriv):
+    exact = _exact_savgol_weights(window, order, deriv)
+    np.testing.assert_allclose(savgol_weights(window, order, deriv), exact, rtol=0, atol=5e-15 * np.abs(exact).max())
+
+
+def test_savgol_exact_on_polynomials_of_its_order():
+    # a cubic is its own least-squares cubic: every sample, edges included, gets the exact derivative
+    rate = 60.0
+    t = np.arange(40) / rate
+    q = np.column_stack([1 - 2 * t + 3 * t**2 - 4 * t**3, 0.5 * t**3])
+    dq = np.column_stack([-2 + 6 * t - 12 * t**2, 1.5 * t**2])
+    np.testing.assert_allclose(savgol(q, 9, 3, deriv=1, rate_hz=rate), dq, rtol=0, atol=1e-11)
+    np.testing.assert_allclose(savgol(q, 9, 3, deriv=2, rate_hz=rate), np.column_stack([6 - 24 * t, 3 * t]),
+                               rtol=0, atol=1e-8)
+    np.testing.assert_allclose(savgol(q, 9, 3, rate_hz=rate), q, rtol=0, atol=1e-14)
+
+
+@pytest.mark.parametrize("window,order", [(w, o) for w in (3, 5, 9, 11, 21) for o in (1, 2, 3, 5) if o < w])
+@pytest.mark.parametrize("deriv", [0, 1, 2])
+def test_savgol_matches_scipy_interp_mode(window, order, deriv):
+    from scipy.signal import savgol_filter  # the reference; gaitcli itself does not import scipy.signal for this
+
+    rng = np.random.default_rng(window * 100 + order * 10 + deriv)
+    q = np.cumsum(rng.normal(size=(window + 37, 2)), axis=0)  # walk: edges differ from the middle
+    ours = savgol(q, window, order, deriv=deriv, rate_hz=120.0)
+    ref = savgol_filter(q, window, order, deriv=deriv, delta=1 / 120.0, axis=0, mode="interp")
+    h = window // 2
+    scale = np.abs(ref).max()
+    # scipy's own rounding (lstsq of the unscaled Vandermonde matrix) reaches 1e-13 at window 21, order 5
+    np.testing.assert_allclose(ours[h:-h], ref[h:-h], rtol=0, atol=1e-12 * scale)  # interior
+    np.testing.assert_allclose(ours[:h], ref[:h], rtol=0, atol=1e-12 * scale)  # edge fits
+    np.testing.assert_allclose(ours[-h:], ref[-h:], rtol=0, atol=1e-12 * scale)
+    # 1-D input, and exactly one window
+    np.testing.assert_allclose(savgol(q[:window, 0], window, order, deriv=deriv),
+                               savgol_filter(q[:window, 0], window, order, deriv=deriv, mode="interp"),
+                               rtol=0, atol=1e-12 * np.abs(q[:window, 0]).max())
+
+
+def test_savgol_refuses_bad_windows():
+    for window, order in ((4, 2), (5, 5), (5, -1)):
+        with pytest.raises(ValueError, match="expected an odd window"):
+            savgol_weights(window, order)
+    with pytest.raises(ValueError, match="at least the window"):
+        savgol(np.zeros(4), 5, 2)
+
+
+def test_derivative_filter_is_the_savgol_derivative():
+    # what u = dq/dt uses: window 9 at 120 Hz, order 3, first derivative per second; short signals use gradient
+    rng = np.random.default_rng(3)
+    q = rng.normal(size=(50, 2))
+    np.testing.assert_array_equal(DerivativeFilter().derivative(q, 120.0), savgol(q, 9, 3, deriv=1, rate_hz=120.0))
+    np.testing.assert_array_equal(DerivativeFilter().derivative(q[:8], 120.0), np.gradient(q[:8], 1 / 120.0, axis=0))
 
 
 def test_heading_from_yaw_quaternion():

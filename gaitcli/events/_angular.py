@@ -14,7 +14,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import find_peaks
 
 from gaitcli.events._base import GaitEvents, lowpass
 from gaitcli.kinematics import LegKinematics
@@ -59,6 +58,8 @@ class ShankEvents:
         return np.gradient(phi, 1.0 / leg.rate_hz)
 
     def detect(self, leg: LegKinematics) -> GaitEvents:
+        from scipy.signal import find_peaks  # lazy: gait ingest does not need scipy.signal
+
         omega = self.angular_velocity(leg)
         distance = max(int(self.min_stride_s * leg.rate_hz), 1)
         swing, _ = find_peaks(omega, distance=distance, prominence=(self.peak_fraction * np.ptp(omega)) or None)

@@ -9,7 +9,6 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-from scipy.signal import butter, sosfiltfilt
 
 #: Link lengths assumed when a file gives none (only their ratio matters here).
 DEFAULT_LINKS_M = (0.45, 0.45)
@@ -74,6 +73,8 @@ def lowpass(signal: np.ndarray, rate_hz: float, cutoff_hz: float, order: int = 2
     """Zero-phase Butterworth low-pass along axis 0 (unchanged if too short)."""
     if cutoff_hz <= 0 or cutoff_hz >= rate_hz / 2 or signal.shape[0] < 20:
         return signal
+    from scipy.signal import sosfiltfilt  # lazy: gait ingest does not need scipy.signal
+
     return sosfiltfilt(_butter_sos(order, float(cutoff_hz), float(rate_hz)), signal, axis=0)
 
 
@@ -82,6 +83,8 @@ def _butter_sos(order: int, cutoff_hz: float, rate_hz: float) -> np.ndarray:
     """The Butterworth design of :func:`lowpass`, made once per (order, cut-off, rate): the same
     filter is applied to every leg, file and live window.  Only :func:`lowpass` reads it (scipy's
     filter needs a writable array, so it is not frozen)."""
+    from scipy.signal import butter
+
     return butter(order, cutoff_hz, fs=rate_hz, output="sos")
 
 

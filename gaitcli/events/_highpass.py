@@ -12,7 +12,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import butter, find_peaks, sosfiltfilt
 
 from gaitcli.events._base import GaitEvents, lowpass
 from gaitcli.events._signals import first_of, foot_points, has_lab_positions
@@ -32,6 +31,8 @@ def stride_frequency(signal: np.ndarray, rate_hz: float, band_hz: tuple[float, f
 
 def highpass(signal: np.ndarray, rate_hz: float, cutoff_hz: float, order: int = 4) -> np.ndarray:
     """Zero-phase Butterworth high-pass along axis 0."""
+    from scipy.signal import butter, sosfiltfilt  # lazy: gait ingest does not need scipy.signal
+
     sos = butter(order, cutoff_hz, btype="highpass", fs=rate_hz, output="sos")
     return sosfiltfilt(sos, signal, axis=0)
 
@@ -71,6 +72,8 @@ class HighPassEvents:
         return has_lab_positions(leg) and leg.n_frames > 3 * self.min_stride_s * leg.rate_hz
 
     def detect(self, leg: LegKinematics) -> GaitEvents:
+        from scipy.signal import find_peaks  # lazy: gait ingest does not need scipy.signal
+
         rate = leg.rate_hz
         stride_hz = stride_frequency(leg.foot_rel[:, 0], rate)
         points = foot_points(leg)

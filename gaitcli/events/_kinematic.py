@@ -12,7 +12,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import find_peaks
 
 from gaitcli.events._base import DEFAULT_LINKS_M, GaitEvents, lowpass
 from gaitcli.kinematics import LegKinematics, foot_position
@@ -43,6 +42,8 @@ class ZeniEvents:
         return foot, toe
 
     def detect(self, leg: LegKinematics) -> GaitEvents:
+        from scipy.signal import find_peaks  # lazy: gait ingest does not need scipy.signal
+
         foot, toe = self.forward_signals(leg)
         foot = lowpass(foot, leg.rate_hz, self.cutoff_hz)
         toe = lowpass(toe, leg.rate_hz, self.cutoff_hz)
