@@ -23,6 +23,8 @@ if TYPE_CHECKING:  # pandas and scipy are imported only once needed (keeps faili
 
     from gaitcli.pipeline import Pipeline
 
+#: The MVNX channels the table is made of (segment positions and orientations are not read).
+FRAME_CHANNELS = ("jointAngle", "footContacts")
 #: Columns of the ``gait ingest`` table, in order.
 FRAME_COLUMNS = (
     "file", "subject", "side", "frame", "time_s", "hip_flex_deg", "knee_flex_deg",
@@ -127,7 +129,9 @@ class IngestTask:
 
     With ``as_csv`` the table comes back as its CSV rows without the header,
     in blocks, encoded where the task ran (:func:`frames_csv_blocks`, for
-    :func:`write_csv_rows`).
+    :func:`write_csv_rows`).  Only :data:`FRAME_CHANNELS` are read of an MVNX
+    file: a broken ``position`` block does not stop ``gait ingest`` (it stops
+    ``gait cycles``, which uses it).
     """
 
     item: InputFile
@@ -137,7 +141,7 @@ class IngestTask:
 
     def __call__(self) -> "pd.DataFrame | list[str] | GaitDataError":
         try:
-            legs = self.pipeline.legs(self.item, self.side)
+            legs = self.pipeline.legs(self.item, self.side, channels=FRAME_CHANNELS)
             return frames_csv_blocks(self.item, legs) if self.as_csv else frames_table(self.item, legs)
         except GaitDataError as exc:
             return exc

@@ -127,15 +127,28 @@ def savgol(q: np.ndarray, window: int, order: int, *, deriv: int = 0, rate_hz: f
     n = q.shape[0]
     if n < window:
         raise ValueError(f"{n} samples, expected at least the window of {window}")
-    weights = savgol_weights(window, order, deriv) * rate_hz**deriv
+    weights = savgol_weights(window, order, deriv)
+    scale = float(rate_hz) ** deriv
     h = window // 2
-    columns = q.reshape(n, -1)
-    out = np.empty_like(columns)
-    middle = weights[h][::-1]  # np.convolve flips its kernel
-    for j in range(columns.shape[1]):
-        out[h:n - h, j] = np.convolve(columns[:, j], middle, mode="valid")
-    out[:h] = weights[:h] @ columns[:window]
-    out[n - h:] = weights[h + 1:] @ columns[n - window:]
+    x = q.reshape(n, -1)
+    out = np.empty_like(x)
+    # Interior: the middle row is symmetric (even deriv) or antisymmetric (odd), so it is applied to
+    # the pairs q[i + j] +- q[i - j]; for a smooth signal the difference of two close samples is exact,
+    # so the derivative carries the rounding of its own size, not of the angles' (a plain dot product
+    # rounds at eps * |q| before the cancellation: 1e-13 rad/s instead of 1e-15 at 120 Hz).
+    sign = -1.0 if deriv % 2 else 1.0
+    pair = (weights[h, h + 1:] + sign * weights[h, h - 1::-1]) / 2  # weight of q[i + j], j = 1..h
+    acc = x[h:n - h] * weights[h, h] if sign > 0 else np.zeros((n - 2 * h, x.shape[1]))
+    for j in range(h, 0, -1):
+        acc += pair[j - 1] * (x[h + j:n - h + j] + sign * x[h - j:n - h - j])
+    out[h:n - h] = acc * scale
+    # Edges: each row's weights sum to 1 (smoothing) or 0 (derivatives), so they are applied to the
+    # samples minus the window's middle one, for the same reason.
+    total = 1.0 if deriv == 0 else 0.0
+    for rows, edge_weights, block in ((slice(0, h), weights[:h], x[:window]),
+                                      (slice(n - h, n), weights[h + 1:], x[n - window:])):
+        ref = block[h]
+        out[rows] = (edge_weights @ (block - ref) + total * ref) * scale
     return out.reshape(q.shape)
 
 

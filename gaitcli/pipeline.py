@@ -186,11 +186,14 @@ class Pipeline:
         return self.phases.spec
 
     # ------------------------------------------------------------ analysis
-    def legs(self, item: InputFile, side: str = "both", *, context_side: bool = False) -> list[LegKinematics]:
+    def legs(self, item: InputFile, side: str = "both", *, context_side: bool = False,
+             channels: tuple[str, ...] | None = None) -> list[LegKinematics]:
         """Read one file and return the two-link kinematics of the requested side(s).
 
         With ``context_side`` (and one side asked for) the other leg of the same
         read is appended when it can be built; a failure there is not an error.
+        ``channels`` limits what is read of an MVNX file
+        (:func:`gaitcli.io.read_recording`; None: everything the analysis uses).
 
         Raises
         ------
@@ -200,7 +203,7 @@ class Pipeline:
         """
         from gaitcli.io import read_recording
 
-        rec = read_recording(item.path)
+        rec = read_recording(item.path, channels=channels)
         frames = int(round(self.derivative.window_s * rec.meta.frame_rate_hz))
         if frames <= self.derivative.order:
             raise GaitDataError(

@@ -47,7 +47,8 @@ def test_savgol_derivative_of_sine_matches_closed_form():
 
 
 def _exact_savgol_weights(window, order, deriv):
-    """The weights of :func:`savgol_weights` in exact rational arithmetic (normal equations, Gauss-Jordan)."""
+    """The weights of :func:`savgol_weights` in exact rational arithmetic (normal equations, Gauss-Jordan),
+    as a list of rows of Fractions."""
     from fractions import Fraction
 
     h = window // 2
@@ -72,13 +73,46 @@ def _exact_savgol_weights(window, order, deriv):
             c *= f
         return c * tk ** (m - deriv)
 
-    return np.array([[float(sum(d_power(m, tk) * pinv[m][j] for m in range(n))) for j in range(window)] for tk in t])
+    return [[sum(d_power(m, tk) * pinv[m][j] for m in range(n)) for j in range(window)] for tk in t]
+
+
+def _exact_savgol(q, window, order, deriv, rate_hz):
+    """:func:`savgol` of the float samples ``q`` (n, k) computed exactly, then rounded once."""
+    from fractions import Fraction
+
+    weights = _exact_savgol_weights(window, order, deriv)
+    h, n = window // 2, q.shape[0]
+    scale = Fraction(rate_hz) ** deriv
+    out = np.empty_like(q)
+    for c in range(q.shape[1]):
+        col = [Fraction(v) for v in q[:, c].tolist()]
+        for i in range(n):
+            mid = min(max(i, h), n - 1 - h)  # the window's middle sample: centred, or the first/last window
+            row = weights[i - mid + h]
+            out[i, c] = float(scale * sum(w * col[mid - h + j] for j, w in enumerate(row)))
+    return out
 
 
 @pytest.mark.parametrize("window,order,deriv", [(5, 2, 0), (9, 3, 1), (9, 5, 1), (21, 5, 0), (21, 3, 2), (31, 6, 2)])
 def test_savgol_weights_match_exact_least_squares(window, order, deriv):
-    exact = _exact_savgol_weights(window, order, deriv)
+    exact = np.array(_exact_savgol_weights(window, order, deriv), dtype=float)
     np.testing.assert_allclose(savgol_weights(window, order, deriv), exact, rtol=0, atol=5e-15 * np.abs(exact).max())
+
+
+def test_savgol_derivative_is_rounded_at_its_own_size():
+    # hip-like angles near -1.5 rad moving ~1e-2 rad per frame: a plain dot product of the weights with
+    # the angles rounds at eps * 1.5 rad * 120 Hz = 4e-14 rad/s (here 33 spacings; scipy 63, 142 at the edges)
+    rate = 120.0
+    t = np.arange(120) / rate
+    q = np.column_stack([-1.5 + 0.4 * np.sin(2 * np.pi * t), -0.6 - 0.5 * np.cos(2 * np.pi * 0.9 * t + 1)])
+    exact = _exact_savgol(q, 9, 3, 1, rate)
+    bound = 6 * np.spacing(np.abs(exact).max())  # 2.7e-15 rad/s (edges 5, interior 2 spacings)
+    assert np.abs(savgol(q, 9, 3, deriv=1, rate_hz=rate) - exact).max() <= bound
+    plain = savgol_weights(9, 3, 1) * rate  # the same weights applied as a dot product
+    inner = np.array([plain[4] @ q[i - 4:i + 5] for i in range(4, 116)])
+    assert np.abs(inner - exact[4:116]).max() > bound  # the bound is one the plain sum misses
+    smooth = _exact_savgol(q, 9, 3, 0, rate)
+    assert np.abs(savgol(q, 9, 3, rate_hz=rate) - smooth).max() <= 4 * np.spacing(1.5)
 
 
 def test_savgol_exact_on_polynomials_of_its_order():

@@ -7,9 +7,9 @@ import hashlib
 import numpy as np
 import pytest
 
-from conftest import CONTACTS, JOINTS, real_file
+from conftest import CONTACTS, JOINTS, SEGMENTS, real_file
 from gaitcli.errors import GaitDataError
-from gaitcli.io.mvnx import read_mvnx
+from gaitcli.io.mvnx import LEG_JOINTS, read_mvnx
 
 
 @pytest.mark.parametrize("version", ["3", "4"])
@@ -187,3 +187,104 @@ def test_empty_channel_text_is_an_error_not_a_shift(mvnx_factory):
     path, _ = mvnx_factory(frame_hook=lambda i, b: b.update(jointAngle="") if i == 5 else None)
     with pytest.raises(GaitDataError, match="frame 5: jointAngle: expected 66 numbers, found 0"):
         read_mvnx(path)
+
+
+# ---------------------------------------------------------------- kept columns only (hip and knee, leg segments)
+
+
+#: The hip and knee joints in file order, and their rows of the (n, 22, 3) angles written.
+LEG_ORDER = ("jRightHip", "jRightKnee", "jLeftHip", "jLeftKnee")
+LEG_ROWS = [JOINTS.index(j) for j in LEG_ORDER]
+
+
+def test_kept_joints_are_the_file_values_in_file_order(mvnx_factory):
+    path, ja = mvnx_factory(n=700)  # more than one chunk of frames
+    rec = read_mvnx(path, joints=(*LEG_JOINTS[::-1], "jNoSuchJoint"))
+    assert rec.meta.joints == LEG_ORDER and rec.joint_angles.shape == (700, 4, 3)
+    np.testing.assert_array_equal(rec.joint_angles, ja[:, LEG_ROWS])
+    for j in LEG_ORDER:
+        np.testing.assert_array_equal(rec.joint_angle(j), ja[:, JOINTS.index(j)])
+    # leg segment positions: x = 0.01 * index, z = linspace(1, 0, 23)[segment]; one contiguous array each
+    for seg, p in rec.positions.items():
+        np.testing.assert_allclose(p, np.column_stack([0.01 * np.arange(700), np.zeros(700),
+                                                       np.full(700, np.linspace(1, 0, 23)[SEGMENTS.index(seg)])]),
+                                   rtol=0, atol=5e-7)
+        assert p.flags.c_contiguous
+    assert read_mvnx(path, joints=()).joint_angles.shape == (700, 0, 3)
+
+
+def _with_text(blocks, name, text):
+    blocks[name] = text
+
+
+@pytest.mark.parametrize(
+    "hook, fragment",
+    [
+        (lambda i, b: _with_text(b, "jointAngle", b["jointAngle"] + " 1.0") if i == 4 else None,
+         "frame 4: jointAngle: expected 66 numbers, found 67"),
+        (lambda i, b: _with_text(b, "jointAngle", b["jointAngle"].rsplit(" ", 1)[0]) if i == 4 else None,
+         "frame 4: jointAngle: expected 66 numbers, found 65"),
+        # one frame short and the next one long: the chunk's count of spaces alone would match
+        (lambda i, b: _with_text(b, "jointAngle", b["jointAngle"].rsplit(" ", 1)[0] if i == 3 else
+                                 b["jointAngle"] + " 1.0") if i in (3, 4) else None,
+         "frame 3: jointAngle: expected 66 numbers, found 65"),
+        # one value split in two by a tab: 67 values with 65 spaces
+        (lambda i, b: _with_text(b, "jointAngle", b["jointAngle"].replace(".", "\t.", 1)) if i == 2 else None,
+         "frame 2: jointAngle: expected 66 numbers, found 67"),
+        (lambda i, b: _with_text(b, "position", b["position"] + " 0.5") if i == 1 else None,
+         "frame 1: position: expected 69 numbers, found 70"),
+        (lambda i, b: _with_text(b, "jointAngle", "") if i == 5 else None,
+         "frame 5: jointAngle: expected 66 numbers, found 0"),
+        (lambda i, b: _with_text(b, "jointAngle", " ".join(["1.0"] * 44 + ["x"] + ["1.0"] * 21)) if i == 6 else None,
+         "frame 6: jointAngle: non-numeric value 'x'"),  # value 45: jRightHip flexion, kept
+    ],
+)
+def test_kept_columns_still_count_every_value(mvnx_factory, hook, fragment):
+    path, _ = mvnx_factory(frame_hook=hook, n=12)
+    with pytest.raises(GaitDataError) as info:
+        read_mvnx(path, joints=LEG_JOINTS)
+    msg = str(info.value)
+    assert fragment in msg and str(path) in msg and "\n" not in msg
+
+
+@pytest.mark.parametrize("sep", ["\t", "\n", "  ", " \r\n "])
+def test_other_whitespace_between_values_reads_the_same_values(mvnx_factory, sep):
+    def hook(i, b):
+        if i % 3 == 1:
+            b["jointAngle"] = " " + b["jointAngle"].replace(" ", sep) + sep
+            b["position"] = b["position"].replace(" ", sep, 7)
+
+    plain, ja = mvnx_factory("plain.mvnx", n=20)
+    spaced, _ = mvnx_factory("spaced.mvnx", n=20, frame_hook=hook)
+    a, b = read_mvnx(plain, joints=LEG_JOINTS), read_mvnx(spaced, joints=LEG_JOINTS)
+    np.testing.assert_array_equal(b.joint_angles, ja[:, LEG_ROWS])
+    for seg in a.positions:
+        np.testing.assert_array_equal(a.positions[seg], b.positions[seg])
+
+
+def test_values_not_kept_are_counted_not_converted(mvnx_factory):
+    # a non-number in jL5S1 (not kept) is not noticed; every value kept is exact
+    path, ja = mvnx_factory(n=10, frame_hook=lambda i, b: _with_text(b, "jointAngle", "x" + b["jointAngle"][1:])
+                            if i == 3 else None)
+    np.testing.assert_array_equal(read_mvnx(path, joints=LEG_JOINTS).joint_angles, ja[:, LEG_ROWS])
+    with pytest.raises(GaitDataError, match="frame 3: jointAngle: non-numeric value"):
+        read_mvnx(path)  # all joints kept: every value converted
+
+
+def test_frames_with_another_element_order_are_read_by_name(mvnx_factory):
+    path, ja = mvnx_factory(n=30)
+    text = path.read_text()
+    # frame 7: jointAngle moved before orientation; frame 9: footContacts last
+    head, rest = text.split('index="7"', 1)
+    frame, tail = rest.split("</frame>", 1)
+    angles = frame[frame.index("<jointAngle>"):frame.index("</jointAngle>") + len("</jointAngle>")]
+    frame = frame.replace(angles, "").replace("<orientation>", angles + "<orientation>", 1)
+    text = head + 'index="7"' + frame + "</frame>" + tail
+    head, rest = text.split('index="9"', 1)
+    frame, tail = rest.split("</frame>", 1)
+    contacts = frame[frame.index("<footContacts>"):frame.index("</footContacts>") + len("</footContacts>")]
+    text = head + 'index="9"' + frame.replace(contacts, "") + contacts + "</frame>" + tail
+    path.write_text(text)
+    rec = read_mvnx(path, joints=LEG_JOINTS)
+    np.testing.assert_array_equal(rec.joint_angles, ja[:, LEG_ROWS])
+    assert rec.contacts["LeftFoot_Toe"].tolist() == [(i + 1) % 2 == 1 for i in range(30)]

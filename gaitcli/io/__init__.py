@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Iterable
 
 from gaitcli.recording import Recording
 
@@ -10,7 +11,7 @@ from gaitcli.recording import Recording
 C3D_SUFFIXES = (".c3d", ".c3d.gz")
 
 
-def read_recording(path: str | Path, *, vertical: str = "auto") -> Recording:
+def read_recording(path: str | Path, *, vertical: str = "auto", channels: Iterable[str] | None = None) -> Recording:
     """Read any supported recording (``.mvnx``, ``.mvnx.gz``, ``.c3d``, ``.c3d.gz``).
 
     Parameters
@@ -19,11 +20,16 @@ def read_recording(path: str | Path, *, vertical: str = "auto") -> Recording:
     vertical : {"auto", "x", "y", "z", "-x", "-y", "-z"}, default="auto"
         The lab's vertical axis of a C3D file (:func:`gaitcli.io.c3d.read_c3d`);
         MVNX is Z up by definition and ignores it.
+    channels : iterable of str or None, default None
+        The MVNX channels to read (:func:`gaitcli.io.mvnx.read_mvnx`; None: all
+        four); C3D ignores it.
+
+    MVNX keeps the angles of the hip and knee joints only (:data:`gaitcli.io.mvnx.LEG_JOINTS`).
     """
     if str(path).lower().endswith(C3D_SUFFIXES):
         from gaitcli.io.c3d import read_c3d
 
         return read_c3d(path, vertical=vertical)
-    from gaitcli.io.mvnx import read_mvnx
+    from gaitcli.io.mvnx import DEFAULT_CHANNELS, LEG_JOINTS, read_mvnx
 
-    return read_mvnx(path)
+    return read_mvnx(path, channels=DEFAULT_CHANNELS if channels is None else channels, joints=LEG_JOINTS)

@@ -30,6 +30,7 @@ import gzip
 import io
 import re
 import zlib
+from array import array
 from dataclasses import dataclass
 from pathlib import Path
 from typing import BinaryIO, Iterable
@@ -49,6 +50,8 @@ HEADER_FRAME_TYPES = frozenset({"identity", "tpose", "tpose-isb", "npose"})
 #: Per-frame channels this reader understands and their values per item.
 CHANNELS = {"jointAngle": 3, "position": 3, "orientation": 4, "footContacts": 1}
 DEFAULT_CHANNELS = tuple(CHANNELS)
+#: The joints gait analysis reads (hip and knee of both sides, :data:`gaitcli.kinematics.JOINTS`).
+LEG_JOINTS = ("jRightHip", "jRightKnee", "jLeftHip", "jLeftKnee")
 
 _PROLOG_BYTES = 1 << 16
 _COMMENT = re.compile(rb"<!--.*?-->", re.DOTALL)
@@ -201,12 +204,25 @@ class _Guarded(io.RawIOBase):
         super().close()
 
 
+#: Whitespace other than the space: a chunk holding any goes the exact, slower way (see :class:`_Channel`).
+_OTHER_SPACE = "\t\n\r\x0b\x0c\x1c\x1d\x1e\x1f"
+
+
 @dataclass
 class _Channel:
     """Collects one per-frame channel as raw text, converted to floats in chunks.
 
-    ``columns`` selects the values kept (e.g. only the leg segments of a
-    23-segment block); ``width`` is the number of values every frame must have.
+    ``width`` is the number of values every frame must have; ``columns``
+    selects the values kept (the leg segments of a 23-segment block, the hip
+    and knee of 22 joints), in that order, or None for all.  Only the kept
+    columns are converted (``np.loadtxt(usecols=...)``), plus the last one, so
+    that a frame with fewer values fails to convert; a frame with more values
+    is caught by counting: when a chunk's texts are ASCII and separated by
+    spaces only, ``n`` frames of at least ``width`` values each hold at least
+    ``n * (width - 1)`` spaces, exactly that many only if every frame has
+    ``width`` values and no extra space.  Any other chunk is split and
+    counted text by text.  Values outside ``columns`` are counted, not
+    checked to be numbers.
     """
 
     name: str
@@ -218,29 +234,58 @@ class _Channel:
     def __post_init__(self) -> None:
         #: Longest accepted text: 64 characters per number plus slack (bounds memory).
         self.max_chars = 64 * self.width + 4096
+        if self.columns is not None and np.array_equal(self.columns, np.arange(self.width)):
+            self.columns = None
+        self.extra_last = self.columns is not None and self.width - 1 not in self.columns
+        self.usecols = None if self.columns is None else (
+            [*self.columns.tolist(), self.width - 1] if self.extra_last else self.columns.tolist())
+
+    @property
+    def kept(self) -> int:
+        """Values kept per frame."""
+        return self.width if self.columns is None else int(self.columns.size)
 
     def flush(self, frames: list[int], path: str) -> None:
         if not self.texts:
             return
+        texts = self.texts
+        if self.usecols is not None and not self._spaced_exactly(texts):
+            texts = self._normalised(frames, path)
         try:
-            arr = np.loadtxt(self.texts, dtype=float, ndmin=2, comments=None)
+            arr = np.loadtxt(texts, dtype=float, ndmin=2, comments=None, usecols=self.usecols)
         except ValueError:
             arr = None
-        if arr is None or arr.shape != (len(self.texts), self.width):
+        if arr is None or arr.shape != (len(texts), len(self.usecols or ()) or self.width):
             raise self._diagnose(frames, path)
-        self.arrays.append(arr if self.columns is None else arr[:, self.columns])
+        self.arrays.append(arr[:, :-1] if self.extra_last else arr)
         self.texts = []
+
+    def _spaced_exactly(self, texts: list[str]) -> bool:
+        """The texts are ASCII, spaces their only whitespace, ``width - 1`` spaces each on average."""
+        joined = "".join(texts)
+        return (joined.isascii() and not any(c in joined for c in _OTHER_SPACE)
+                and joined.count(" ") == len(texts) * (self.width - 1))
+
+    def _normalised(self, frames: list[int], path: str) -> list[str]:
+        """Each text's values joined by single spaces, after checking their number."""
+        out = []
+        for text, frame in zip(self.texts, frames):
+            values = text.split()
+            if len(values) != self.width:
+                raise self._count_error(len(values), frame, path)
+            out.append(" ".join(values))
+        return out
+
+    def _count_error(self, found: int, frame: int, path: str) -> GaitDataError:
+        return GaitDataError(f"expected {self.width} numbers, found {found}", file=path,
+                             where=f"frame {frame}: {self.name}")
 
     def _diagnose(self, frames: list[int], path: str) -> GaitDataError:
         """The one-line error about the first bad frame of the chunk."""
         for text, frame in zip(self.texts, frames):
             values = text.split()
             if len(values) != self.width:
-                return GaitDataError(
-                    f"expected {self.width} numbers, found {len(values)}",
-                    file=path,
-                    where=f"frame {frame}: {self.name}",
-                )
+                return self._count_error(len(values), frame, path)
             bad = next((t for t in values if not _is_float(t)), None)
             if bad is not None:
                 return GaitDataError(
@@ -250,11 +295,23 @@ class _Channel:
                 )
         return GaitDataError("values could not be read as numbers", file=path, where=self.name)
 
-    def result(self) -> np.ndarray:
-        width = self.width if self.columns is None else self.columns.size
-        out = np.concatenate(self.arrays) if self.arrays else np.empty((0, width))
-        self.arrays = []
-        return out
+    def result(self, n: int, group: int | None = None) -> list[np.ndarray]:
+        """The kept values of all ``n`` frames: one (n, kept) array, or one (n, group) array per group of columns.
+
+        Each chunk is copied into its place and dropped (no concatenated
+        copy of the whole channel).
+        """
+        bounds = [(0, self.kept)] if group is None else [(i, i + group) for i in range(0, self.kept, group)]
+        outs = [np.empty((n, hi - lo)) for lo, hi in bounds]
+        start = 0
+        self.arrays.reverse()
+        while self.arrays:
+            chunk = self.arrays.pop()
+            stop = start + chunk.shape[0]
+            for (lo, hi), out in zip(bounds, outs):
+                out[start:stop] = chunk[:, lo:hi]
+            start = stop
+        return outs
 
 
 def _is_float(token: str) -> bool:
@@ -381,6 +438,7 @@ def read_mvnx(
     *,
     channels: Iterable[str] = DEFAULT_CHANNELS,
     segments: Iterable[str] = LEG_SEGMENTS,
+    joints: Iterable[str] | None = None,
 ) -> Recording:
     """Read an MVNX (or ``.mvnx.gz``) export into a :class:`Recording`.
 
@@ -393,6 +451,18 @@ def read_mvnx(
         Per-frame blocks to keep; other blocks are skipped unparsed.
     segments : iterable of str, default :data:`gaitcli.recording.LEG_SEGMENTS`
         Segments whose ``position`` / ``orientation`` are kept.
+    joints : iterable of str or None, default None
+        Joints whose ``jointAngle`` triples are kept (``meta.joints`` lists
+        those the file has, in file order); None keeps every joint.  The
+        analysis needs only :data:`LEG_JOINTS`
+        (:func:`gaitcli.io.read_recording`).
+
+    Notes
+    -----
+    Every frame must hold the header's number of values in each channel read;
+    only the kept values are converted to numbers (a non-number among the
+    others is not noticed).  Memory: the kept arrays, 8 bytes per value and
+    frame, plus one chunk of :data:`_CHUNK_FRAMES` frames of text.
 
     Returns
     -------
@@ -413,9 +483,10 @@ def read_mvnx(
         )
     wanted = tuple(c for c in channels if c in CHANNELS)
     keep_segments = tuple(segments)
+    keep_joints = None if joints is None else frozenset(joints)
     stream = _check_prolog(open_binary(path), path_s)
     try:
-        info, frames, chans, n_headers, absent = _read_frames(stream, path_s, wanted, keep_segments)
+        info, frames, chans, n_headers, absent = _read_frames(stream, path_s, wanted, keep_segments, keep_joints)
     except GaitDataError:
         raise
     except MemoryError:
@@ -430,10 +501,11 @@ def read_mvnx(
             file=path_s,
             where="frames",
         )
-    return _build(path_s, info, frames, chans, keep_segments, absent)
+    return _build(path_s, info, frames, chans, keep_segments, keep_joints, absent)
 
 
-def _read_frames(stream: _Guarded, path_s: str, wanted: tuple[str, ...], keep_segments: tuple[str, ...]):
+def _read_frames(stream: _Guarded, path_s: str, wanted: tuple[str, ...], keep_segments: tuple[str, ...],
+                 keep_joints: frozenset[str] | None):
     """The parse loop of :func:`read_mvnx`: (header info, frame indices, channels, header frames)."""
     context = etree.iterparse(
         stream,
@@ -448,15 +520,12 @@ def _read_frames(stream: _Guarded, path_s: str, wanted: tuple[str, ...], keep_se
     )
     info: dict | None = None
     chans: dict[str, _Channel] = {}
-    lookups: list[tuple[str, str, _Channel]] = []
-    frames: list[int] = []
+    layout: _Layout | None = None
+    frames = array("q")  # frame indices, 8 bytes each
     chunk_frames: list[int] = []
     chunk_chars = 0
-    seg_index: list[int] = []
     frame_no = -1
     n_headers = 0
-    absent: list[tuple[str, str]] = []
-    first_index = 0
     frames_elem = None
     try:
         for _, elem in context:
@@ -475,13 +544,12 @@ def _read_frames(stream: _Guarded, path_s: str, wanted: tuple[str, ...], keep_se
                 if parent.getparent() is None or parent.getparent().tag != _T + "subject":
                     raise GaitDataError("<frames> is not inside <subject>; expected mvnx/subject/frames",
                                         file=path_s, where="frames")
-                seg_index = [info["segments"].index(s) for s in keep_segments if s in info["segments"]]
                 chans = {
-                    c: _Channel(c, _channel_width(c, info, path_s), _columns(c, seg_index), [], [])
+                    c: _Channel(c, _channel_width(c, info, path_s), _columns(c, info, keep_segments, keep_joints), [], [])
                     for c in wanted
                     if not (c == "footContacts" and info["contact_labels"] is None)
                 }
-                lookups = [(c, _T + c, ch) for c, ch in chans.items()]
+                layout = _Layout(chans)
             ftype = elem.get("type", "normal")
             if ftype in HEADER_FRAME_TYPES:
                 n_headers += 1
@@ -512,34 +580,19 @@ def _read_frames(stream: _Guarded, path_s: str, wanted: tuple[str, ...], keep_se
                     where=f"frame {index}",
                 )
             if not frames:
-                # a channel missing from the first frame must be missing from every frame (not exported)
-                absent = [(name, tag) for name, tag, _ in lookups if elem.find(tag) is None]
-                lookups = [item for item in lookups if elem.find(item[1]) is not None]
-                for name, _ in absent:
-                    del chans[name]
-                first_index = index
-            for name, tag in absent:
-                if elem.find(tag) is not None:
-                    raise GaitDataError(
-                        f"<{name}> appears here but not in frame {first_index}; expected it in every frame "
-                        "or in none",
-                        file=path_s,
-                        where=f"frame {index}",
-                    )
-            for name, tag, ch in lookups:
-                text = elem.findtext(tag)
-                if text is None:
-                    raise GaitDataError(
-                        f"no <{name}> element, expected one in every frame",
-                        file=path_s,
-                        where=f"frame {index}",
-                    )
+                layout.first_frame(elem, index, chans)
+            kids = list(elem.iterchildren(*layout.tags))
+            if [kid.tag for kid in kids] == layout.order:  # the usual case: one pass over the children
+                texts = [kid.text or "" for kid in kids]
+            else:
+                texts = layout.texts_by_name(elem, index, path_s)
+            for text, ch in zip(texts, layout.channels):
                 if len(text) > ch.max_chars:
                     raise GaitDataError(
                         f"text is {len(text)} characters long, expected {ch.width} numbers "
                         f"(at most {ch.max_chars} characters)",
                         file=path_s,
-                        where=f"frame {index}: {name}",
+                        where=f"frame {index}: {ch.name}",
                     )
                 ch.texts.append(text)
                 chunk_chars += len(text)
@@ -573,7 +626,58 @@ def _read_frames(stream: _Guarded, path_s: str, wanted: tuple[str, ...], keep_se
         raise GaitDataError("no <frame> elements found; expected an MVNX export", file=path_s)
     for ch in chans.values():
         ch.flush(chunk_frames, path_s)
-    return info, frames, chans, n_headers, tuple(name for name, _ in absent)
+    return info, frames, chans, n_headers, layout.absent if layout else ()
+
+
+class _Layout:
+    """Where a frame's wanted channels are: the first frame's order, and the channels it lacks.
+
+    A channel missing from the first frame must be missing from every frame
+    (not exported); the others must be in every frame.  A frame whose wanted
+    children are exactly the first frame's, in its order, is read in one pass;
+    any other is looked up by name (the first element of each name counts).
+    """
+
+    def __init__(self, chans: dict[str, _Channel]):
+        #: Tags of every wanted channel (an absent one appearing later is found too).
+        self.tags = [_T + name for name in chans]
+        self.order: list[str] | None = None
+        self.channels: list[_Channel] = []
+        self.absent: tuple[str, ...] = ()
+        self.first_index = 0
+
+    def first_frame(self, elem: etree._Element, index: int, chans: dict[str, _Channel]) -> None:
+        """Take the layout from the first normal frame; drop the channels it lacks from ``chans``."""
+        seen = [kid.tag for kid in elem.iterchildren(*self.tags)]
+        present = sorted({tag for tag in seen}, key=seen.index)
+        self.absent = tuple(name for name in chans if _T + name not in present)
+        for name in self.absent:
+            del chans[name]
+        self.channels = [chans[tag[len(_T):]] for tag in present]
+        self.order = present if len(seen) == len(present) else None  # a duplicate: always by name
+        self.first_index = index
+
+    def texts_by_name(self, elem: etree._Element, index: int, path: str) -> list[str]:
+        """The channels' texts of a frame found by name, or the error of a missing or unexpected channel."""
+        for name in self.absent:
+            if elem.find(_T + name) is not None:
+                raise GaitDataError(
+                    f"<{name}> appears here but not in frame {self.first_index}; expected it in every frame "
+                    "or in none",
+                    file=path,
+                    where=f"frame {index}",
+                )
+        texts = []
+        for ch in self.channels:
+            text = elem.findtext(_T + ch.name)
+            if text is None:
+                raise GaitDataError(
+                    f"no <{ch.name}> element, expected one in every frame",
+                    file=path,
+                    where=f"frame {index}",
+                )
+            texts.append(text)
+        return texts
 
 
 def _xml_error(exc: Exception, frames: list[int], path: str) -> GaitDataError:
@@ -635,12 +739,25 @@ def _root_of(elem: etree._Element) -> etree._Element:
     return elem
 
 
-def _columns(name: str, seg_index: list[int]) -> np.ndarray | None:
-    """Value columns of the kept segments for per-segment channels (None = all)."""
-    if name not in ("position", "orientation"):
+def _columns(name: str, info: dict, keep_segments: tuple[str, ...], keep_joints: frozenset[str] | None
+             ) -> np.ndarray | None:
+    """Value columns kept of a channel (None = all): the kept segments in ``keep_segments`` order, the kept
+    joints in file order (:func:`kept_joints`)."""
+    if name == "jointAngle":
+        if keep_joints is None:
+            return None
+        items = [info["joints"].index(j) for j in kept_joints(info["joints"], keep_joints)]
+    elif name in ("position", "orientation"):
+        items = [info["segments"].index(s) for s in keep_segments if s in info["segments"]]
+    else:
         return None
     w = CHANNELS[name]
-    return np.array([i * w + j for i in seg_index for j in range(w)], dtype=np.intp)
+    return np.array([i * w + j for i in items for j in range(w)], dtype=np.intp)
+
+
+def kept_joints(joints: tuple[str, ...], keep: frozenset[str] | None) -> tuple[str, ...]:
+    """The joints of a file whose angles :func:`read_mvnx` keeps, in file order."""
+    return joints if keep is None else tuple(j for j in joints if j in keep)
 
 
 def _release(elem: etree._Element, parent: etree._Element | None) -> None:
@@ -660,7 +777,7 @@ ABSENT_MEANS = {
 }
 
 
-def _build(path, info, frames, chans, keep_segments, absent=()) -> Recording:
+def _build(path, info, frames, chans, keep_segments, keep_joints, absent=()) -> Recording:
     notes = []
     contact_labels = info["contact_labels"]
     if contact_labels is None:
@@ -671,21 +788,20 @@ def _build(path, info, frames, chans, keep_segments, absent=()) -> Recording:
     rate = info["frame_rate_hz"]
     frame_index = np.asarray(frames, dtype=np.int64)
     n = frame_index.shape[0]
+    joints = kept_joints(info["joints"], keep_joints)
     joint_angles = None
     if "jointAngle" in chans:
-        joint_angles = chans["jointAngle"].result().reshape(n, len(info["joints"]), 3)
+        joint_angles = chans["jointAngle"].result(n)[0].reshape(n, len(joints), 3)
     names = [s for s in keep_segments if s in info["segments"]]
     positions: dict[str, np.ndarray] = {}
     orientations: dict[str, np.ndarray] = {}
     if "position" in chans:
-        pos = chans["position"].result().reshape(n, len(names), 3)
-        positions = {s: pos[:, i, :].copy() for i, s in enumerate(names)}
+        positions = dict(zip(names, chans["position"].result(n, 3)))
     if "orientation" in chans:
-        ori = chans["orientation"].result().reshape(n, len(names), 4)
-        orientations = {s: ori[:, i, :].copy() for i, s in enumerate(names)}
+        orientations = dict(zip(names, chans["orientation"].result(n, 4)))
     contacts = None
     if "footContacts" in chans:
-        vals = chans["footContacts"].result()
+        vals = chans["footContacts"].result(n)[0]
         contacts = {label: vals[:, i] > 0.5 for i, label in enumerate(contact_labels)}
     meta = RecordingMeta(
         source_format="mvnx",
@@ -694,7 +810,7 @@ def _build(path, info, frames, chans, keep_segments, absent=()) -> Recording:
         subject_label=info["subject_label"],
         configuration=info["configuration"],
         segments=info["segments"],
-        joints=info["joints"],
+        joints=joints,
         contact_labels=contact_labels,
         points=info["points"],
         app_version=info["app_version"],
