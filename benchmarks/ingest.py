@@ -21,7 +21,8 @@ What it does
    the child itself, is per method; wall time is measured inside the child
    around the call only, the page cache is warm):
 
-   a. ``gaitcli.io.mvnx.read_mvnx(path)``
+   a. ``gaitcli.io.read_recording(path)``: what ``gait cycles`` reads (hip and
+      knee angles, position and orientation of the 9 leg segments, foot contacts)
    b. the PyPI ``mvnx`` package, ``mvnx.load(path)`` (``xml.etree`` full parse,
       then every modality converted to float arrays)
    c. ``xml.etree.ElementTree.parse`` + jointAngle text of every normal frame
@@ -29,17 +30,19 @@ What it does
    d. bare ``lxml.etree.iterparse(..., tag=frame)`` counting frames and
       clearing elements (the floor for any lxml streaming reader)
    e. ``gait ingest FILE -o out.csv --jobs 1`` end to end (the CLI called in
-      the child; the imports it makes on the way, scipy.signal among them,
-      count against it)
+      the child; the imports it makes on the way, typer's among them, count
+      against it), on both files (memory per frame)
    f. the CSV rows of the file's frames table written by pandas' ``to_csv``
       (what ``gait ingest`` did before) and g. by ``gaitcli.ingest.frames_csv``
       (numpy columns; byte-identical, checked), the file read beforehand
 
    plus a baseline child that only imports numpy, lxml, xml.etree and gaitcli
    (every child imports the same set first, so "net" = peak - baseline).
-3. Prints a table and the targets (PASS/FAIL), checks that (a), (b) and (c)
-   agree on jointAngle, and compares the RSS growth of (a) between the 25 MB
-   and the big file with the size of the arrays it keeps.
+3. Prints a table (``process s``: the whole child process, interpreter start
+   and imports included) and the targets (PASS/FAIL), checks that (a), (b)
+   and (c) agree on the hip and knee jointAngle values, and compares the RSS
+   growth of (a) and (e) between the 25 MB and the big file with the size of
+   the arrays (a) keeps.
 
 Nothing is written into the repository; the generated files live in a
 temporary directory unless ``--keep FILE`` names where to keep the big one.
@@ -149,6 +152,9 @@ BLOCKS = (
     ("jointAngleErgo", 3 * len(ERGO)), ("centerOfMass", 3),
 )
 FRAME_WIDTH = sum(w for _, w in BLOCKS)
+#: jointAngle values of the hip and knee joints, in file order (what gaitcli keeps)
+LEG_COLUMNS = [3 * i + k for i, (label, _, _) in enumerate(JOINTS)
+               if label in ("jRightHip", "jRightKnee", "jLeftHip", "jLeftKnee") for k in range(3)]
 
 
 # --------------------------------------------------------------------------
@@ -353,7 +359,7 @@ def _child(method: str, path: str, dump: str | None) -> None:
     import numpy as np
     from lxml import etree
 
-    from gaitcli.io.mvnx import read_mvnx
+    from gaitcli.io import read_recording
 
     result: dict = {"method": method}
     ja = None
@@ -361,8 +367,8 @@ def _child(method: str, path: str, dump: str | None) -> None:
     if method == "baseline":
         pass
     elif method == "gaitcli":
-        rec = read_mvnx(path)
-        ja = rec.joint_angles.reshape(rec.n_frames, -1)
+        rec = read_recording(path)
+        ja = rec.joint_angles.reshape(rec.n_frames, -1)  # the hip and knee joints (LEG_COLUMNS of the others)
         result["n_frames"] = rec.n_frames
         kept = rec.frame_index.nbytes + rec.time_s.nbytes + rec.joint_angles.nbytes
         kept += sum(a.nbytes for a in rec.positions.values())
@@ -373,14 +379,14 @@ def _child(method: str, path: str, dump: str | None) -> None:
         import mvnx
 
         m = mvnx.load(path)
-        ja = np.asarray(m.jointAngle, dtype=float)
+        ja = np.asarray(m.jointAngle, dtype=float)[:, LEG_COLUMNS]
         result["n_frames"] = int(ja.shape[0])
     elif method == "etree_full":
         tree = ET.parse(path)
         root = tree.getroot()
         texts = [f.find("{%s}jointAngle" % NS).text for f in root.iter(FRAME_TAG)
                  if f.get("type", "normal") == "normal"]
-        ja = np.array(" ".join(texts).split(), dtype=float).reshape(len(texts), -1)
+        ja = np.array(" ".join(texts).split(), dtype=float).reshape(len(texts), -1)[:, LEG_COLUMNS]
         result["n_frames"] = len(texts)
     elif method == "ingest_cli":
         from gaitcli.cli import app
@@ -460,7 +466,7 @@ def measure(method: str, path: Path, repeats: int, dump: Path | None = None) -> 
 # --------------------------------------------------------------------------
 
 LABELS = {
-    "gaitcli": "(a) gaitcli read_mvnx",
+    "gaitcli": "(a) gaitcli read_recording",
     "mvnx_pkg": "(b) PyPI mvnx.load (whole file)",
     "etree_full": "(c) xml.etree parse + jointAngle",
     "lxml_scan": "(d) bare lxml iterparse scan",
@@ -534,22 +540,24 @@ def main(argv=None) -> int:
             res["mvnx_pkg"] = measure("mvnx_pkg", big, 1, dump=tmp / "ja_mvnx.npy")
         res_small = measure("gaitcli", small, args.repeats)
         res["ingest_cli"] = measure("ingest_cli", big, args.repeats)
+        cli_small = measure("ingest_cli", small, args.repeats)
         res["csv_pandas"] = measure("csv_pandas", big, 1, dump=tmp / "rows_pandas.csv")
         res["csv_fast"] = measure("csv_fast", big, args.repeats, dump=tmp / "rows_fast.csv")
 
         base = res["baseline"]["maxrss_mb"]
         print()
-        print(f"{'method':36s} {'wall s':>8s} {'runs':>4s} {'peak RSS MB':>12s} {'net MB':>8s} {'frames':>7s}")
+        print(f"{'method':40s} {'wall s':>7s} {'process s':>9s} {'runs':>4s} {'peak RSS MB':>12s} {'net MB':>7s} "
+              f"{'frames':>7s}")
         for key in ("gaitcli", "mvnx_pkg", "etree_full", "lxml_scan", "baseline", "ingest_cli", "csv_pandas",
                     "csv_fast"):
             r = res.get(key)
             if r is None:
                 continue
             if not r["ok"]:
-                print(f"{LABELS[key]:36s} FAILED: {r['error']}")
+                print(f"{LABELS[key]:40s} FAILED: {r['error']}")
                 continue
-            print(f"{LABELS[key]:36s} {r['wall_s']:8.2f} {r['runs']:4d} {r['maxrss_mb']:12.1f} "
-                  f"{r['maxrss_mb'] - base:8.1f} {r.get('n_frames', ''):>7}")
+            print(f"{LABELS[key]:40s} {r['wall_s']:7.2f} {r['process_s']:9.2f} {r['runs']:4d} {r['maxrss_mb']:12.1f} "
+                  f"{r['maxrss_mb'] - base:7.1f} {r.get('n_frames', ''):>7}")
 
         # correctness
         print()
@@ -562,7 +570,7 @@ def main(argv=None) -> int:
             if other.shape != ja_a.shape:
                 print(f"jointAngle agreement gaitcli vs {key}: SHAPE MISMATCH {ja_a.shape} vs {other.shape}")
             else:
-                print(f"jointAngle agreement gaitcli vs {key}: shape {ja_a.shape}, "
+                print(f"hip and knee jointAngle agreement gaitcli vs {key}: shape {ja_a.shape}, "
                       f"max |diff| = {np.max(np.abs(ja_a - other)):.3g}")
 
         # targets
@@ -614,17 +622,22 @@ def main(argv=None) -> int:
             d_rss = ga["maxrss_mb"] - res_small["maxrss_mb"]
             d_frames = ga["n_frames"] - res_small["n_frames"]
             kept_pf = ga["kept_bytes"] / ga["n_frames"]
-            # while reading, all 23 segments' position/orientation are converted then sliced
-            work_pf = 8 * (3 * N_JNT + 3 * N_SEG + 4 * N_SEG + len(CONTACTS)) + 8
             print()
             print(f"memory growth (gaitcli): {res_small['n_frames']} -> {ga['n_frames']} frames "
                   f"({size_small:.0f} -> {size_big:.0f} MB): peak RSS {res_small['maxrss_mb']:.1f} -> "
-                  f"{ga['maxrss_mb']:.1f} MB, +{d_rss:.1f} MB")
+                  f"{ga['maxrss_mb']:.1f} MB, +{d_rss:.1f} MB = {d_rss * 2**20 / d_frames:.0f} B/frame")
             print(f"  arrays kept in the Recording: {kept_pf:.0f} B/frame x {d_frames} frames = "
-                  f"{kept_pf * d_frames / 2**20:.1f} MB; full-width working arrays "
-                  f"({work_pf} B/frame, all 23 segments before slicing) = {work_pf * d_frames / 2**20:.1f} MB")
+                  f"{kept_pf * d_frames / 2**20:.1f} MB")
             print(f"  RSS growth / kept arrays = {d_rss / (kept_pf * d_frames / 2**20):.2f}; "
                   f"per MB of file: {d_rss / (size_big - size_small):.3f} MB")
+            cli = res["ingest_cli"]
+            if cli["ok"] and cli_small["ok"]:
+                d_cli = cli["maxrss_mb"] - cli_small["maxrss_mb"]
+                per_frame = d_cli * 2**20 / d_frames
+                print(f"memory growth (gait ingest): peak RSS {cli_small['maxrss_mb']:.1f} -> "
+                      f"{cli['maxrss_mb']:.1f} MB, "
+                      f"+{d_cli:.1f} MB = {per_frame:.0f} B/frame; fixed part "
+                      f"{cli['maxrss_mb'] - per_frame * ga['n_frames'] / 2**20:.1f} MB")
         load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
         print(f"\nload average at the end: {load[0]:.2f} (other processes share the machine)")
         return 0

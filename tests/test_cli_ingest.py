@@ -68,3 +68,19 @@ def test_usage_errors_exit_2(tmp_path):
 def test_help_has_example():
     res = runner.invoke(app, ["ingest", "--help"])
     assert res.exit_code == 0 and "Example:" in res.stdout
+
+
+def test_ingest_reads_only_angles_and_contacts(mvnx_factory, tmp_path):
+    # the table is made of jointAngle and footContacts: a broken position block (which gait cycles needs)
+    # leaves the rows unchanged; a broken jointAngle block still fails
+    good, _ = mvnx_factory("good.mvnx", n=30)
+    broken, _ = mvnx_factory("broken.mvnx", n=30, frame_hook=lambda i, b: b.update(position="1 2") if i == 3 else None)
+    rows = [runner.invoke(app, ["ingest", str(p), "--jobs", "1"]) for p in (good, broken)]
+    assert [r.exit_code for r in rows] == [0, 0]
+    assert rows[0].stdout.replace("good.mvnx", "broken.mvnx") == rows[1].stdout
+    res = runner.invoke(app, ["cycles", str(broken), "--jobs", "1"])
+    assert res.exit_code == 1 and "frame 3: position: expected 69 numbers, found 2" in res.stderr
+    angles, _ = mvnx_factory("angles.mvnx", n=30,
+                             frame_hook=lambda i, b: b.update(jointAngle="1 2") if i == 3 else None)
+    res = runner.invoke(app, ["ingest", str(angles), "--jobs", "1"])
+    assert res.exit_code == 1 and "frame 3: jointAngle: expected 66 numbers, found 2" in res.stderr

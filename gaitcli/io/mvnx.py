@@ -545,7 +545,8 @@ def _read_frames(stream: _Guarded, path_s: str, wanted: tuple[str, ...], keep_se
                     raise GaitDataError("<frames> is not inside <subject>; expected mvnx/subject/frames",
                                         file=path_s, where="frames")
                 chans = {
-                    c: _Channel(c, _channel_width(c, info, path_s), _columns(c, info, keep_segments, keep_joints), [], [])
+                    c: _Channel(c, _channel_width(c, info, path_s), _columns(c, info, keep_segments, keep_joints),
+                                [], [])
                     for c in wanted
                     if not (c == "footContacts" and info["contact_labels"] is None)
                 }
