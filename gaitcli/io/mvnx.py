@@ -743,11 +743,11 @@ def _root_of(elem: etree._Element) -> etree._Element:
 def _columns(name: str, info: dict, keep_segments: tuple[str, ...], keep_joints: frozenset[str] | None
              ) -> np.ndarray | None:
     """Value columns kept of a channel (None = all): the kept segments in ``keep_segments`` order, the kept
-    joints in file order (:func:`kept_joints`)."""
+    joints in file order (:func:`_kept_joints`)."""
     if name == "jointAngle":
         if keep_joints is None:
             return None
-        items = [info["joints"].index(j) for j in kept_joints(info["joints"], keep_joints)]
+        items = [info["joints"].index(j) for j in _kept_joints(info["joints"], keep_joints)]
     elif name in ("position", "orientation"):
         items = [info["segments"].index(s) for s in keep_segments if s in info["segments"]]
     else:
@@ -756,7 +756,7 @@ def _columns(name: str, info: dict, keep_segments: tuple[str, ...], keep_joints:
     return np.array([i * w + j for i in items for j in range(w)], dtype=np.intp)
 
 
-def kept_joints(joints: tuple[str, ...], keep: frozenset[str] | None) -> tuple[str, ...]:
+def _kept_joints(joints: tuple[str, ...], keep: frozenset[str] | None) -> tuple[str, ...]:
     """The joints of a file whose angles :func:`read_mvnx` keeps, in file order."""
     return joints if keep is None else tuple(j for j in joints if j in keep)
 
@@ -789,7 +789,7 @@ def _build(path, info, frames, chans, keep_segments, keep_joints, absent=()) -> 
     rate = info["frame_rate_hz"]
     frame_index = np.asarray(frames, dtype=np.int64)
     n = frame_index.shape[0]
-    joints = kept_joints(info["joints"], keep_joints)
+    joints = _kept_joints(info["joints"], keep_joints)
     joint_angles = None
     if "jointAngle" in chans:
         joint_angles = chans["jointAngle"].result(n)[0].reshape(n, len(joints), 3)
