@@ -77,9 +77,10 @@ def savgol_weights(window: int, order: int, deriv: int = 0) -> np.ndarray:
     degree ``order`` through them: with the Vandermonde matrix
     ``V[j, m] = t_j ** m`` of the centred positions ``t = -h .. h`` and
     ``P[k, m] = d^deriv/dt^deriv t ** m`` at ``t_k``, the weights are
-    ``P @ pinv(V)`` (the fitted coefficients are ``pinv(V) @ y``).  The middle
-    row is the classical convolution filter; the other rows are the edge
-    fits of :func:`savgol`.
+    ``P @ pinv(V)`` (the fitted coefficients are ``pinv(V) @ y``), computed
+    on ``t / h`` (well conditioned) with ``pinv(V) = R^-1 Q^T`` from a QR
+    factorisation.  The middle row is the classical convolution filter; the
+    other rows are the edge fits of :func:`savgol`.
 
     Parameters
     ----------
@@ -94,7 +95,7 @@ def savgol_weights(window: int, order: int, deriv: int = 0) -> np.ndarray:
         raise ValueError(f"Savitzky-Golay window {window}, order {order}, deriv {deriv}; "
                          "expected an odd window > order >= 0 and deriv >= 0")
     h = max(window // 2, 1)
-    s = np.arange(-(window // 2), window // 2 + 1, dtype=float)[:, None] / h  # t / h in [-1, 1]: well conditioned
+    s = np.arange(-(window // 2), window // 2 + 1, dtype=float)[:, None] / h  # t / h, in [-1, 1]
     powers = np.arange(order + 1)
     vandermonde = s**powers
     # d^deriv/ds^deriv s^m = m! / (m - deriv)! s^(m - deriv), zero for m < deriv; d/dt = d/ds / h
@@ -135,7 +136,7 @@ def savgol(q: np.ndarray, window: int, order: int, *, deriv: int = 0, rate_hz: f
     # Interior: the middle row is symmetric (even deriv) or antisymmetric (odd), so it is applied to
     # the pairs q[i + j] +- q[i - j]; for a smooth signal the difference of two close samples is exact,
     # so the derivative carries the rounding of its own size, not of the angles' (a plain dot product
-    # rounds at eps * |q| before the cancellation: 1e-13 rad/s instead of 1e-15 at 120 Hz).
+    # rounds at eps * |q| before the cancellation: up to 4e-14 rad/s at 120 Hz, against 2 ulp of u).
     sign = -1.0 if deriv % 2 else 1.0
     pair = (weights[h, h + 1:] + sign * weights[h, h - 1::-1]) / 2  # weight of q[i + j], j = 1..h
     acc = x[h:n - h] * weights[h, h] if sign > 0 else np.zeros((n - 2 * h, x.shape[1]))

@@ -131,7 +131,7 @@ def csv_block(prefix: str, columns: Sequence[Sequence[str]]) -> str:
     if not columns or not len(columns[0]):
         return ""
     start = prefix + "," if prefix else ""
-    return "".join(start + ",".join(cells) + "\n" for cells in zip(*columns))
+    return start + ("\n" + start).join(map(",".join, zip(*columns))) + "\n"
 
 
 def write_table(df: "pd.DataFrame", out: str | None) -> None:
