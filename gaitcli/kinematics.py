@@ -69,18 +69,17 @@ class DerivativeFilter:
         return savgol(q, n, self.order, deriv=1, rate_hz=rate_hz)
 
 
-def savgol_weights(window: int, order: int, deriv: int = 0) -> np.ndarray:
-    """Savitzky-Golay weights of every position of one window, shape (window, window).
+def savgol_weights(window: int, order: int, deriv: int = 0, positions=None) -> np.ndarray:
+    """Savitzky-Golay weights at positions of one window, shape (len(positions), window).
 
     Row ``k`` dotted with ``window`` consecutive samples is the ``deriv``-th
-    derivative (per sample) at sample ``k`` of the least-squares polynomial of
-    degree ``order`` through them: with the Vandermonde matrix
+    derivative (per sample) at sample ``positions[k]`` of the least-squares
+    polynomial of degree ``order`` through them: with the Vandermonde matrix
     ``V[j, m] = t_j ** m`` of the centred positions ``t = -h .. h`` and
     ``P[k, m] = d^deriv/dt^deriv t ** m`` at ``t_k``, the weights are
-    ``P @ pinv(V)`` (the fitted coefficients are ``pinv(V) @ y``), computed
-    on ``t / h`` (well conditioned) with ``pinv(V) = R^-1 Q^T`` from a QR
-    factorisation.  The middle row is the classical convolution filter; the
-    other rows are the edge fits of :func:`savgol`.
+    ``P @ pinv(V)`` (the fitted coefficients are ``pinv(V) @ y``).  The middle
+    position (the default) gives the classical convolution filter; the others
+    are the edge fits of :func:`savgol`.
 
     Parameters
     ----------
@@ -90,19 +89,31 @@ def savgol_weights(window: int, order: int, deriv: int = 0) -> np.ndarray:
         Polynomial degree, at least 0.
     deriv : int, default=0
         Derivative order (0 smooths; above ``order`` the weights are 0).
+    positions : sequence of int, optional
+        Positions in the window, 0 to ``window - 1``; default the middle one.
+    """
+    derived, pinv = _savgol_operators(window, order, deriv)
+    rows = [window // 2] if positions is None else list(positions)
+    return derived[rows] @ pinv
+
+
+def _savgol_operators(window: int, order: int, deriv: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(P, pinv(V))`` of :func:`savgol_weights`, shapes (window, order + 1) and (order + 1, window).
+
+    Computed on ``s = t / h`` in [-1, 1] (well conditioned) with
+    ``pinv(V) = R^-1 Q^T`` from a QR factorisation; ``d/dt = d/ds / h``.
     """
     if window % 2 != 1 or not 0 <= order < window or deriv < 0:
         raise ValueError(f"Savitzky-Golay window {window}, order {order}, deriv {deriv}; "
                          "expected an odd window > order >= 0 and deriv >= 0")
     h = max(window // 2, 1)
-    s = np.arange(-(window // 2), window // 2 + 1, dtype=float)[:, None] / h  # t / h, in [-1, 1]
+    s = np.arange(-(window // 2), window // 2 + 1, dtype=float)[:, None] / h
     powers = np.arange(order + 1)
-    vandermonde = s**powers
-    # d^deriv/ds^deriv s^m = m! / (m - deriv)! s^(m - deriv), zero for m < deriv; d/dt = d/ds / h
+    # d^deriv/ds^deriv s^m = m! / (m - deriv)! s^(m - deriv), zero for m < deriv
     falling = np.array([np.prod(np.arange(m - deriv + 1, m + 1, dtype=float)) for m in powers])
-    derived = np.where(powers >= deriv, falling * s ** np.maximum(powers - deriv, 0), 0.0)
-    q, r = np.linalg.qr(vandermonde)  # pinv(V) = R^-1 Q^T (full column rank)
-    return (derived @ np.linalg.solve(r, q.T)) / float(h) ** deriv
+    derived = np.where(powers >= deriv, falling * s ** np.maximum(powers - deriv, 0), 0.0) / float(h) ** deriv
+    q, r = np.linalg.qr(s**powers)  # V = QR, full column rank
+    return derived, np.linalg.solve(r, q.T)
 
 
 def savgol(q: np.ndarray, window: int, order: int, *, deriv: int = 0, rate_hz: float = 1.0) -> np.ndarray:
@@ -113,7 +124,7 @@ def savgol(q: np.ndarray, window: int, order: int, *, deriv: int = 0, rate_hz: f
     last ``window // 2`` samples get the polynomial through the first or last
     ``window`` samples evaluated at their own position (no padding: scipy's
     ``savgol_filter(..., mode="interp")``).  The derivative is scaled by
-    ``rate_hz ** deriv``.
+    ``rate_hz ** deriv``.  Memory: the output plus O(window * order).
 
     Parameters
     ----------
@@ -128,7 +139,7 @@ def savgol(q: np.ndarray, window: int, order: int, *, deriv: int = 0, rate_hz: f
     n = q.shape[0]
     if n < window:
         raise ValueError(f"{n} samples, expected at least the window of {window}")
-    weights = savgol_weights(window, order, deriv)
+    derived, pinv = _savgol_operators(window, order, deriv)
     scale = float(rate_hz) ** deriv
     h = window // 2
     x = q.reshape(n, -1)
@@ -136,20 +147,20 @@ def savgol(q: np.ndarray, window: int, order: int, *, deriv: int = 0, rate_hz: f
     # Interior: the middle row is symmetric (even deriv) or antisymmetric (odd), so it is applied to
     # the pairs q[i + j] +- q[i - j]; for a smooth signal the difference of two close samples is exact,
     # so the derivative carries the rounding of its own size, not of the angles' (a plain dot product
-    # rounds at eps * |q| before the cancellation: up to 4e-14 rad/s at 120 Hz, against 2 ulp of u).
+    # rounds at eps * |q| before the cancellation: up to 4e-14 rad/s at 120 Hz, against a few ulp of u).
+    middle = savgol_weights(window, order, deriv)[0]
     sign = -1.0 if deriv % 2 else 1.0
-    pair = (weights[h, h + 1:] + sign * weights[h, h - 1::-1]) / 2  # weight of q[i + j], j = 1..h
-    acc = x[h:n - h] * weights[h, h] if sign > 0 else np.zeros((n - 2 * h, x.shape[1]))
+    pair = (middle[h + 1:] + sign * middle[h - 1::-1]) / 2  # weight of q[i + j], j = 1..h
+    acc = x[h:n - h] * middle[h] if sign > 0 else np.zeros((n - 2 * h, x.shape[1]))
     for j in range(h, 0, -1):
         acc += pair[j - 1] * (x[h + j:n - h + j] + sign * x[h - j:n - h - j])
     out[h:n - h] = acc * scale
-    # Edges: each row's weights sum to 1 (smoothing) or 0 (derivatives), so they are applied to the
-    # samples minus the window's middle one, for the same reason.
+    # Edges: the polynomial through the first (last) window, fitted to the samples minus the window's
+    # middle one for the same reason (each position's weights sum to 1 when smoothing, 0 otherwise).
     total = 1.0 if deriv == 0 else 0.0
-    for rows, edge_weights, block in ((slice(0, h), weights[:h], x[:window]),
-                                      (slice(n - h, n), weights[h + 1:], x[n - window:])):
+    for rows, at, block in ((slice(0, h), derived[:h], x[:window]), (slice(n - h, n), derived[h + 1:], x[n - window:])):
         ref = block[h]
-        out[rows] = (edge_weights @ (block - ref) + total * ref) * scale
+        out[rows] = (at @ (pinv @ (block - ref)) + total * ref) * scale
     return out.reshape(q.shape)
 
 

@@ -96,7 +96,9 @@ def _exact_savgol(q, window, order, deriv, rate_hz):
 @pytest.mark.parametrize("window,order,deriv", [(5, 2, 0), (9, 3, 1), (9, 5, 1), (21, 5, 0), (21, 3, 2), (31, 6, 2)])
 def test_savgol_weights_match_exact_least_squares(window, order, deriv):
     exact = np.array(_exact_savgol_weights(window, order, deriv), dtype=float)
-    np.testing.assert_allclose(savgol_weights(window, order, deriv), exact, rtol=0, atol=5e-15 * np.abs(exact).max())
+    ours = savgol_weights(window, order, deriv, positions=range(window))
+    np.testing.assert_allclose(ours, exact, rtol=0, atol=5e-15 * np.abs(exact).max())
+    np.testing.assert_array_equal(savgol_weights(window, order, deriv), ours[[window // 2]])  # default: the middle
 
 
 def test_savgol_derivative_is_rounded_at_its_own_size():
@@ -108,8 +110,8 @@ def test_savgol_derivative_is_rounded_at_its_own_size():
     exact = _exact_savgol(q, 9, 3, 1, rate)
     bound = 6 * np.spacing(np.abs(exact).max())  # 2.7e-15 rad/s (edges 5, interior 2 spacings)
     assert np.abs(savgol(q, 9, 3, deriv=1, rate_hz=rate) - exact).max() <= bound
-    plain = savgol_weights(9, 3, 1) * rate  # the same weights applied as a dot product
-    inner = np.array([plain[4] @ q[i - 4:i + 5] for i in range(4, 116)])
+    plain = savgol_weights(9, 3, 1)[0] * rate  # the same weights applied as a dot product
+    inner = np.array([plain @ q[i - 4:i + 5] for i in range(4, 116)])
     assert np.abs(inner - exact[4:116]).max() > bound  # the bound is one the plain sum misses
     smooth = _exact_savgol(q, 9, 3, 0, rate)
     assert np.abs(savgol(q, 9, 3, rate_hz=rate) - smooth).max() <= 4 * np.spacing(1.5)
@@ -146,6 +148,20 @@ def test_savgol_matches_scipy_interp_mode(window, order, deriv):
     np.testing.assert_allclose(savgol(q[:window, 0], window, order, deriv=deriv),
                                savgol_filter(q[:window, 0], window, order, deriv=deriv, mode="interp"),
                                rtol=0, atol=1e-12 * np.abs(q[:window, 0]).max())
+
+
+def test_savgol_memory_does_not_grow_with_the_window_squared():
+    # --sg-window-s 5 at 4 kHz is a 20001-frame window: a (window, window) weight matrix would be 3.2 GB
+    import tracemalloc
+
+    t = np.linspace(-1, 1, 20001)
+    q = np.column_stack([t**3, 2 * t])
+    tracemalloc.start()
+    du = savgol(q, 20001, 3, deriv=1, rate_hz=10000.0)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert peak < 20 * q.nbytes
+    np.testing.assert_allclose(du, np.column_stack([3 * t**2, np.full_like(t, 2.0)]), rtol=0, atol=1e-8)
 
 
 def test_savgol_refuses_bad_windows():
