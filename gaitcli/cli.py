@@ -374,12 +374,13 @@ def ingest(
         raise typer.Exit(1)
 
 
-EventsOpt = Annotated[str, typer.Option("--events", help="Event detector: auto (file events, else force plates, else contacts, else the most accurate kinematic detector the file allows: velocity, highpass, zeni, shank, height), or one of those by name; parameters as NAME:param=value,... (e.g. zeni:cutoff_hz=5).")]
+EventsOpt = Annotated[Optional[str], typer.Option("--events", help="Event detector: auto (default; file events, else force plates, else contacts, else the most accurate kinematic detector the file allows: velocity, highpass, zeni, shank, height), or one of those by name; parameters as NAME:param=value,... (e.g. zeni:cutoff_hz=5). With --event-calibration the default is the calibration's detector.")]
+CalibrationOpt = Annotated[Optional[Path], typer.Option("--event-calibration", help="Correct the kinematic detector by its bias per side measured with gait calibrate-events (JSON file); stored in the model. Not with --event-offset.")]
 #: Largest ``--event-offset``, frames (8 s at 120 Hz: several gait cycles).
 MAX_EVENT_OFFSET = 1000
 #: Longest ``--max-cycle-s`` / ``--min-cycle-s``, seconds.
 MAX_CYCLE_S = 60.0
-OffsetOpt = Annotated[int, typer.Option("--event-offset", callback=in_range(-MAX_EVENT_OFFSET, MAX_EVENT_OFFSET, unit="frames"), help=f"Constant offset added to every event, in frames (|N| <= {MAX_EVENT_OFFSET}).")]
+OffsetOpt = Annotated[int, typer.Option("--event-offset", callback=in_range(-MAX_EVENT_OFFSET, MAX_EVENT_OFFSET, unit="frames"), help=f"Constant offset added to every event, in frames (|N| <= {MAX_EVENT_OFFSET}), set by hand and reported as such; a measured bias is --event-calibration.")]
 PhasesOpt = Annotated[str, typer.Option("--phases", help="Phase model: table2 (paper Table II, with documented fallbacks), contacts (stance/swing) or equal:K (K <= 20).")]
 MinCycleOpt = Annotated[float, typer.Option("--min-cycle-s", callback=in_range(0, MAX_CYCLE_S, unit="s", open_lo=True), help="Shortest accepted cycle, seconds.")]
 MaxCycleOpt = Annotated[float, typer.Option("--max-cycle-s", callback=in_range(0, MAX_CYCLE_S, unit="s", open_lo=True), help="Longest accepted cycle, seconds.")]
@@ -387,19 +388,37 @@ SgWindowOpt = Annotated[float, typer.Option("--sg-window-s", callback=in_range(0
 SgOrderOpt = Annotated[int, typer.Option("--sg-order", callback=in_range(1, 10), help="Savitzky-Golay polynomial order, 1 to 10.")]
 
 
-def build_pipeline(*, events: str = "auto", offset: int = 0, phases: str = "table2", min_s: float = 0.6,
-                   max_s: float = 2.5, sg_window_s: float = 0.075, sg_order: int = 3):
-    """The :class:`gaitcli.pipeline.Pipeline` of the command-line settings, validating names and ranges."""
+def build_pipeline(*, events: str | None = None, calibration: Path | None = None, offset: int = 0,
+                   phases: str = "table2", min_s: float = 0.6, max_s: float = 2.5, sg_window_s: float = 0.075,
+                   sg_order: int = 3):
+    """The :class:`gaitcli.pipeline.Pipeline` of the command-line settings, validating names and ranges.
+
+    ``events`` None is ``auto``, or with ``calibration`` (a file of ``gait
+    calibrate-events``) the calibration's detector.
+    """
     from gaitcli.cycles import CycleBounds
+    from gaitcli.events import read_calibration
     from gaitcli.kinematics import DerivativeFilter
-    from gaitcli.pipeline import Pipeline, event_detector, phase_model
+    from gaitcli.pipeline import Pipeline, calibrated, detector_of, event_detector, phase_model
 
     import math
 
     if not (math.isfinite(min_s) and math.isfinite(max_s) and 0 < min_s < max_s <= 60):
         raise GaitUsageError(f"cycle bounds {min_s:g}..{max_s:g} s; expected 0 < --min-cycle-s < --max-cycle-s <= 60")
-    return Pipeline(DerivativeFilter(window_s=sg_window_s, order=sg_order), event_detector(events), offset,
-                    CycleBounds(min_s, max_s), phase_model(phases))
+    if calibration is not None and offset:
+        raise GaitUsageError("--event-offset with --event-calibration; expected one: the calibration's offsets are "
+                             "measured, --event-offset is set by hand")
+    cal = read_calibration(calibration) if calibration is not None else None
+    detector = event_detector(events) if events is not None or cal is None else detector_of(cal, source=str(calibration))
+    return Pipeline(DerivativeFilter(window_s=sg_window_s, order=sg_order),
+                    calibrated(detector, cal, source=str(calibration)), offset, CycleBounds(min_s, max_s),
+                    phase_model(phases))
+
+
+def note_events(pipeline) -> None:
+    """Say on stderr how events are corrected, when they are (a calibration or a hand-set offset)."""
+    if pipeline.calibration is not None or pipeline.event_offset_frames:
+        err.print(f"gait: note: {pipeline.describe_events()}", markup=False)
 
 
 def analyse_files(files, side: str, pipeline, label: str, backend, *, context_side: bool = False):
@@ -427,7 +446,8 @@ def cycles(
     out: Out = None,
     side: SideOpt = Side.both,
     manifest: ManifestOpt = None,
-    events: EventsOpt = "auto",
+    events: EventsOpt = None,
+    event_calibration: CalibrationOpt = None,
     event_offset: OffsetOpt = 0,
     phases: PhasesOpt = "table2",
     min_cycle_s: MinCycleOpt = 0.6,
@@ -444,21 +464,127 @@ def cycles(
     in steps per minute (120 / stride time).
 
     Example: gait cycles gaitcli/sample_data/test -o cycles.csv
+
+    Example: gait cycles trials/ --event-calibration velocity-cal.json -o cycles.csv
     """
     from gaitcli.dataset import resolve_inputs
     from gaitcli.io.tables import table_format, write_table
     from gaitcli.pipeline import cycles_table
 
     table_format(out)
-    pipeline = build_pipeline(events=events, offset=event_offset, phases=phases, min_s=min_cycle_s,
-                              max_s=max_cycle_s, sg_window_s=sg_window_s, sg_order=sg_order)
+    pipeline = build_pipeline(events=events, calibration=event_calibration, offset=event_offset, phases=phases,
+                              min_s=min_cycle_s, max_s=max_cycle_s, sg_window_s=sg_window_s, sg_order=sg_order)
     files = resolve_inputs(inputs, manifest)
-    guard_run(out, [*files, manifest])
+    guard_run(out, [*files, manifest, event_calibration])
+    note_events(pipeline)
     with open_backend(jobs, scheduler) as backend:
         legs, failures = analyse_files(files, side.value, pipeline, "cycles", backend)
     write_table(cycles_table(legs, pipeline.phases.n_phases), out)
     if failures:
         raise typer.Exit(1)
+
+
+class ReferenceOpt(str, Enum):
+    auto = "auto"
+    file = "file"
+    forceplate = "forceplate"
+
+
+#: Columns of the ``gait calibrate-events`` table.
+CALIBRATION_COLUMNS = ("detector", "calibrated", "side", "event", "n_reference", "n_matched", "mean_ms", "sd_ms",
+                       "mae_ms", "max_abs_ms", "offset_ms")
+
+
+def parse_window(text: str | None) -> tuple[float, float] | None:
+    """``--window-s START:END`` (either side may be empty) -> (start, end) seconds, or None."""
+    if text is None:
+        return None
+    lo, colon, hi = text.partition(":")
+    try:
+        window = (float(lo) if lo.strip() else -math.inf, float(hi) if hi.strip() else math.inf)
+    except ValueError:
+        window = (math.nan, math.nan)
+    if not colon or any(math.isnan(v) for v in window) or not window[0] < window[1]:
+        raise GaitUsageError(f"--window-s {text[:100]!r}; expected START:END seconds with START < END (either may be "
+                             "empty, e.g. 0:6 or 6:)")
+    return window
+
+
+@app.command("calibrate-events")
+@command
+def calibrate_events(
+    inputs: Inputs = None,
+    manifest: ManifestOpt = None,
+    events: Annotated[Optional[str], typer.Option("--events", help="Kinematic detector to calibrate: velocity (default), highpass, zeni, shank or height; parameters as NAME:param=value,...")] = None,
+    out: Annotated[Optional[str], typer.Option("-o", "--out", help="Calibration file to write (JSON), for gait cycles / train --event-calibration.")] = None,
+    check: Annotated[Optional[Path], typer.Option("--check", help="Instead of calibrating, measure the error left by this calibration on the files (trials it was not made from); writes no file.")] = None,
+    reference: Annotated[ReferenceOpt, typer.Option("--reference", help="Reference events: auto (the file's events, else its force plates), file or forceplate.")] = ReferenceOpt.auto,
+    window_s: Annotated[Optional[str], typer.Option("--window-s", help="Count only reference events from START to END seconds (START:END, either may be empty; the detector sees the whole trial).")] = None,
+    max_lag_ms: Annotated[float, typer.Option("--max-lag-ms", callback=in_range(1, 500, unit="ms"), help="Largest error counted as a match, ms.")] = 150.0,
+    min_events: Annotated[int, typer.Option("--min-events", callback=in_range(1, 100000), help="Fewest matched events per side and event kind for a calibration.")] = 5,
+) -> None:
+    """Measure a kinematic event detector's bias per side against trials with file or force-plate events.
+
+    Each reference event (C3D Foot Strike / Foot Off, else force-plate
+    contact) is matched with the detector's nearest event of the same side
+    within --max-lag-ms.  Stdout: one CSV row per side and event: matched
+    events, mean error (bias; negative = early), SD, mean absolute and largest
+    error in ms, and the offset that cancels the bias.  -o writes the
+    calibration (the offsets, the measured bias and the trials' SHA-256);
+    gait cycles and gait train --event-calibration apply it and the model
+    stores it, so gait score uses it and the report states it.  Every file
+    must have reference events; a side with fewer than --min-events matches
+    is refused.
+
+    Example: gait calibrate-events plates/*.c3d --events velocity -o velocity-cal.json
+
+    Example: gait calibrate-events other/*.c3d --check velocity-cal.json
+    """
+    import json
+
+    import pandas as pd
+
+    from gaitcli.dataset import resolve_inputs
+    from gaitcli.events import KINEMATIC, calibrate, error_table, read_calibration
+    from gaitcli.io.tables import csv_text, write_text
+    from gaitcli.pipeline import Pipeline, calibrated, detector_of, event_detector
+
+    if (out is None) == (check is None):
+        raise GaitUsageError("expected -o CALIBRATION.json to calibrate, or --check CALIBRATION.json to measure one "
+                             "(not both)")
+    window = parse_window(window_s)
+    files = resolve_inputs(inputs, manifest)
+    guard_run(out, [*files, manifest, check], what="calibration")
+    cal = read_calibration(check) if check is not None else None
+    detector = (detector_of(cal, source=str(check)) if events is None and cal is not None
+                else event_detector(events or "velocity"))
+    if detector.name not in KINEMATIC:
+        raise GaitUsageError(f"--events {detector.name}; expected a kinematic detector to calibrate: "
+                             f"{', '.join(KINEMATIC)}")
+    detector = calibrated(detector, cal, source=str(check))
+    legs = [leg for f in files for leg in Pipeline().legs(f, "both")]
+    ref = None if reference == ReferenceOpt.auto else reference.value
+    lag = max_lag_ms / 1000.0
+    if cal is None:
+        made, stats = calibrate(legs, detector.name, detector, reference=ref, max_lag_s=lag, window_s=window,
+                                min_events=min_events)
+        offsets = made.offsets
+    else:
+        stats = error_table(legs, detector, reference=ref, max_lag_s=lag, window_s=window)
+        offsets = None
+
+    def ms(v: float) -> float:
+        return round(1000.0 * v, 3) + 0.0 if math.isfinite(v) else math.nan  # + 0.0: no "-0.0"
+
+    rows = [{"detector": detector.name, "calibrated": cal is not None, "side": side, "event": kind,
+             "n_reference": s.n_reference, "n_matched": s.n_matched, "mean_ms": ms(s.mean_s), "sd_ms": ms(s.sd_s),
+             "mae_ms": ms(s.mae_s), "max_abs_ms": ms(s.max_abs_s),
+             "offset_ms": ms(getattr(offsets[side], f"{kind}_s")) if offsets else math.nan}
+            for (side, kind), s in stats.items()]
+    write_text(csv_text(pd.DataFrame(rows, columns=list(CALIBRATION_COLUMNS))), None)
+    if cal is None:
+        write_text(json.dumps(made.to_dict(), indent=1) + "\n", out)
+        err.print(f"gait: wrote {out}: {detector.name} {made.bias_words()}", markup=False)
 
 
 class PolicyOpt(str, Enum):
@@ -567,7 +693,8 @@ def train(
     manifest: ManifestOpt = None,
     side: SideOpt = Side.both,
     phases: PhasesOpt = "table2",
-    events: EventsOpt = "auto",
+    events: EventsOpt = None,
+    event_calibration: CalibrationOpt = None,
     event_offset: OffsetOpt = 0,
     rbf_step1: Annotated[str, typer.Option("--rbf-step1", help="Step-1 RBF counts tried by cross-validation: M, LOW:HIGH (step 10) or LOW:HIGH:STEP.")] = "10:50",
     rbf_step2: Annotated[int, typer.Option("--rbf-step2", callback=in_range(2, MAX_RBF), help=f"RBFs of the reference policy (Step 2), 2 to {MAX_RBF}.")] = 50,
@@ -589,6 +716,8 @@ def train(
     written atomically.
 
     Example: gait train gaitcli/sample_data/reference -o model.gaitref
+
+    Example: gait train healthy/ --event-calibration velocity-cal.json -o model.gaitref
     """
     from gaitcli.dataset import resolve_inputs, sha256_file
     from gaitcli.learning import Step1Options
@@ -598,11 +727,12 @@ def train(
 
     if rbf_step2 < 2 or cv_folds < 2:
         raise GaitUsageError("--rbf-step2 and --cv-folds must be at least 2")
-    pipeline = build_pipeline(events=events, offset=event_offset, phases=phases, min_s=min_cycle_s,
-                              max_s=max_cycle_s, sg_window_s=sg_window_s, sg_order=sg_order)
+    pipeline = build_pipeline(events=events, calibration=event_calibration, offset=event_offset, phases=phases,
+                              min_s=min_cycle_s, max_s=max_cycle_s, sg_window_s=sg_window_s, sg_order=sg_order)
     step1 = Step1Options(n_rbf=parse_rbf_range(rbf_step1), cv_folds=cv_folds, seed=seed)
     files = resolve_inputs(inputs, manifest)
-    guard_run(out, [*files, manifest], what="model")
+    guard_run(out, [*files, manifest, event_calibration], what="model")
+    note_events(pipeline)
     model = ReferenceModel(step1=step1, n_rbf_step2=rbf_step2, seed=seed, side=side.value, pipeline=pipeline,
                            n_jobs=resolve_jobs(jobs), scheduler=scheduler)
     provenance = [{"path": str(f.path), "subject": f.subject, "sha256": sha256_file(f.path)} for f in files]
@@ -678,6 +808,7 @@ def score(
     seed: Annotated[int, typer.Option("--seed", callback=in_range(0, MAX_SEED), help="Seed of Step 1 and the bootstrap, 0 to 2^32-1.")] = 0,
     events: Annotated[Optional[str], typer.Option("--events", help="Only to confirm: scoring uses the model's event detector; a different value is refused.")] = None,
     event_offset: Annotated[Optional[int], typer.Option("--event-offset", help="Only to confirm the model's event offset (frames).")] = None,
+    event_calibration: Annotated[Optional[Path], typer.Option("--event-calibration", help="Only to confirm the model's event calibration (a different one is refused).")] = None,
     phases: Annotated[Optional[str], typer.Option("--phases", help="Only to confirm the model's phase model.")] = None,
     min_cycle_s: Annotated[Optional[float], typer.Option("--min-cycle-s", help="Only to confirm the model's shortest cycle, s.")] = None,
     max_cycle_s: Annotated[Optional[float], typer.Option("--max-cycle-s", help="Only to confirm the model's longest cycle, s.")] = None,
@@ -712,9 +843,12 @@ def score(
     if out is not None and out != "-" and fmt == ScoreFormat.table:
         raise GaitUsageError("--format table prints to the terminal; use json or csv with -o")
     files = resolve_inputs(inputs, manifest)
-    guard_run(out, [*files, manifest, model_path])
+    guard_run(out, [*files, manifest, model_path, event_calibration])
     model = load_model(checked_model(model_path), side.value if side else None)
-    check_consistent(model.pipeline, {"--events": events, "--event-offset": event_offset, "--phases": phases,
+    from gaitcli.events import read_calibration
+
+    check_consistent(model.pipeline, {"--event-calibration": event_calibration and read_calibration(event_calibration),
+                                      "--events": events, "--event-offset": event_offset, "--phases": phases,
                                       "--min-cycle-s": min_cycle_s, "--max-cycle-s": max_cycle_s,
                                       "--sg-window-s": sg_window_s, "--sg-order": sg_order}, source=str(model_path))
     if subject:

@@ -23,7 +23,9 @@ import numpy as np
 from gaitcli.cycles import Cycle, CycleBounds, cycle_parameters, segment_cycles, symmetry_index
 from gaitcli.dataset import InputFile
 from gaitcli.errors import GaitDataError, GaitUsageError
-from gaitcli.events import DETECTORS, AutoEvents, GaitEvents, detect_with
+from gaitcli.events import (
+    DETECTORS, KINEMATIC, AutoEvents, CalibratedEvents, EventCalibration, GaitEvents, describe_method, detect_with,
+)
 from gaitcli.kinematics import DerivativeFilter, LegKinematics, leg_kinematics
 from gaitcli.phases import ContactPhases, EqualPhases, PhasedCycle, PhaseModel, TableIIPhases, assign_phases
 
@@ -119,6 +121,64 @@ def event_detector(spec: str):
     return cls(**params)
 
 
+def detector_of(calibration: EventCalibration, *, source: str):
+    """The detector a calibration was made for, with its parameters.
+
+    Raises
+    ------
+    GaitDataError
+        The calibration names a detector that is not kinematic, or parameters it does not have.
+    """
+    try:
+        if calibration.detector not in KINEMATIC:
+            raise ValueError(f"{calibration.detector!r} is not a kinematic detector ({', '.join(KINEMATIC)})")
+        return _build(EVENT_DETECTORS, "event detector", {"name": calibration.detector,
+                                                          "params": dict(calibration.params)})
+    except (TypeError, ValueError) as exc:
+        raise GaitDataError(f"detector: {exc}", file=source) from None
+
+
+def calibrated(detector, calibration: EventCalibration | None, *, source: str):
+    """``detector`` corrected by ``calibration`` (:class:`gaitcli.events.CalibratedEvents`); unchanged without one.
+
+    Raises
+    ------
+    GaitUsageError
+        A detector that is not kinematic (recorded events have no detector
+        bias; ``auto`` merges several sources), or a calibration made for
+        another detector or other parameters.
+    """
+    if calibration is None:
+        return detector
+    if detector.name not in KINEMATIC:
+        raise GaitUsageError(f"--events {detector.name} with --event-calibration; a calibration corrects one "
+                             f"kinematic detector ({', '.join(KINEMATIC)}); omit --events to use the calibration's "
+                             f"({calibration.detector})", file=source)
+    try:
+        return CalibratedEvents(detector, calibration)
+    except ValueError as exc:
+        raise GaitUsageError(f"{exc} given by --events; omit --events to use the calibration's detector",
+                             file=source) from None
+
+
+def _events_to_dict(events) -> dict:
+    if isinstance(events, CalibratedEvents):
+        return {**_events_to_dict(events.detector), "calibration": events.calibration.to_dict()}
+    return {"name": _name_of(events, EVENT_DETECTORS), "params": _params(events)}
+
+
+def _events_from_dict(spec) -> Any:
+    """Inverse of :func:`_events_to_dict`; ``calibration`` only with a kinematic detector of the same parameters."""
+    if isinstance(spec, dict) and not set(spec) <= {"name", "params", "calibration"}:
+        raise ValueError(f"event detector has no field {sorted(set(spec) - {'name', 'params', 'calibration'})[0]!r}")
+    detector = _build(EVENT_DETECTORS, "event detector", spec)
+    if spec.get("calibration") is None:
+        return detector
+    if detector.name not in KINEMATIC:
+        raise ValueError(f"event detector {detector.name!r} with a calibration; expected one of {', '.join(KINEMATIC)}")
+    return CalibratedEvents(detector, EventCalibration.from_dict(spec["calibration"]))
+
+
 @dataclass(frozen=True)
 class Pipeline:
     """Every setting between a file and its labelled cycles.
@@ -129,9 +189,12 @@ class Pipeline:
         How ``u = dx/dt`` is computed (Savitzky-Golay window and order).
     events : event detector, default=AutoEvents()
         Object with ``available(leg)`` and ``detect(leg) -> GaitEvents``
-        (:mod:`gaitcli.events`), parameters in its ``__init__``.
+        (:mod:`gaitcli.events`), parameters in its ``__init__``; a
+        :class:`gaitcli.events.CalibratedEvents` carries its measured bias
+        and per-side offsets (``--event-calibration``), stored with it.
     event_offset_frames : int, default=0
-        Constant shift added to every event.
+        Constant shift added to every event, set by hand (``--event-offset``;
+        not measured, so never together with a calibration).
     bounds : CycleBounds
         Accepted cycle durations.
     phases : phase model, default=TableIIPhases()
@@ -149,7 +212,7 @@ class Pipeline:
         """Plain JSON types: ``{"derivative": {...}, "events": {"name", "params"}, ...}``."""
         return {
             "derivative": _params(self.derivative),
-            "events": {"name": _name_of(self.events, EVENT_DETECTORS), "params": _params(self.events)},
+            "events": _events_to_dict(self.events),
             "event_offset_frames": int(self.event_offset_frames),
             "bounds": _params(self.bounds),
             "phases": {"name": _name_of(self.phases, PHASE_MODELS), "params": _params(self.phases)},
@@ -166,19 +229,40 @@ class Pipeline:
         """
         return cls(
             derivative=DerivativeFilter(**d["derivative"]),
-            events=_build(EVENT_DETECTORS, "event detector", d["events"]),
+            events=_events_from_dict(d["events"]),
             event_offset_frames=int(d["event_offset_frames"]),
             bounds=CycleBounds(**d["bounds"]),
             phases=_build(PHASE_MODELS, "phase model", d["phases"]),
         )
 
+    def __post_init__(self):
+        if isinstance(self.events, CalibratedEvents) and self.event_offset_frames:
+            raise ValueError("an event offset set by hand and a calibration; expected one of them")
+
     def describe(self) -> str:
         """One line for messages and reports, e.g. ``events auto, phases table2, u by SG 0.075 s/3``."""
         d = self.to_dict()
         offset = f" {self.event_offset_frames:+d} frames" if self.event_offset_frames else ""
+        offset += " (calibrated)" if isinstance(self.events, CalibratedEvents) else ""
         return (f"events {d['events']['name']}{offset}, phases {self.phase_spec}, cycles "
                 f"{self.bounds.min_s:g}-{self.bounds.max_s:g} s, u = dq/dt by Savitzky-Golay "
                 f"{self.derivative.window_s:g} s order {self.derivative.order}")
+
+    def describe_events(self) -> str:
+        """The event method and its known bias in a sentence (:func:`gaitcli.events.describe_method`).
+
+        A hand-set ``event_offset_frames`` is named as such: it is not a measured bias.
+        """
+        text = describe_method(self.events)
+        if self.event_offset_frames:
+            text += (f" Every event is shifted by {self.event_offset_frames:+d} frames set by hand (--event-offset), "
+                     "not by a measured bias.")
+        return text
+
+    @property
+    def calibration(self) -> EventCalibration | None:
+        """The event calibration (None when the detector is not calibrated)."""
+        return self.events.calibration if isinstance(self.events, CalibratedEvents) else None
 
     @property
     def phase_spec(self) -> str:
@@ -361,7 +445,8 @@ def check_consistent(pipeline: Pipeline, overrides: dict[str, Any], *, source: s
         The model's pipeline.
     overrides : dict
         Option name (e.g. ``"--sg-window-s"``) to the value given, or None when
-        the option was not given.
+        the option was not given; ``"--event-calibration"`` takes an
+        :class:`gaitcli.events.EventCalibration`.
     source : str
         The model file, for the message.
 
@@ -370,6 +455,14 @@ def check_consistent(pipeline: Pipeline, overrides: dict[str, Any], *, source: s
     GaitUsageError
         One line naming the option, the value given and the model's value.
     """
+    overrides = dict(overrides)
+    given = overrides.pop("--event-calibration", None)
+    mine = pipeline.calibration
+    if given is not None and (mine is None or given.to_dict() != mine.to_dict()):
+        raise GaitUsageError(
+            f"--event-calibration ({given.summary()}) differs from the model's "
+            f"({mine.summary() if mine else 'no calibration'}); a subject is scored with the events the reference "
+            "was trained with (omit the option, or train a model with it)", file=source)
     d = pipeline.to_dict()
     model_values = {
         "--sg-window-s": d["derivative"]["window_s"],

@@ -28,7 +28,10 @@ plates and file events on the real C3D trials of ``benchmarks/events.py``
 (docs/validation.md, "Event detection"): heel-strike mean absolute error
 without calibration.  Each has a systematic offset; :func:`calibrate_offsets`
 estimates it per detector and side from trials with reference events and
-:class:`OffsetEvents` applies it.
+:class:`OffsetEvents` applies it; :func:`calibrate` makes the stored
+:class:`EventCalibration` of one detector (``gait calibrate-events``) and
+:class:`CalibratedEvents` is that detector corrected (``--event-calibration``).
+:func:`describe_method` says in a sentence what a detector is and its known bias.
 
 Event positions are row indices into the leg's arrays (not file frame numbers).
 :class:`AutoEvents` is the ``auto`` choice as a detector object (what a
@@ -50,7 +53,10 @@ from typing import Protocol
 from gaitcli.errors import GaitUsageError
 from gaitcli.events._base import DEFAULT_LINKS_M, GaitEvents, debounce, lowpass, runs, shift
 from gaitcli.events._angular import ShankEvents
-from gaitcli.events._calibrate import EventOffset, OffsetEvents, calibrate_offsets, match_errors, reference_times
+from gaitcli.events._calibrate import (
+    CalibratedEvents, ErrorStats, EventCalibration, EventOffset, OffsetEvents, calibrate, calibrate_offsets, error_table,
+    match_errors, read_calibration, reference_times,
+)
 from gaitcli.events._contacts import ContactEvents
 from gaitcli.events._highpass import HighPassEvents
 from gaitcli.events._kinematic import HeightEvents, ZeniEvents
@@ -59,10 +65,11 @@ from gaitcli.events._recorded import FileEvents, ForcePlateEvents, choose_events
 from gaitcli.kinematics import LegKinematics
 
 __all__ = [
-    "AUTO_ORDER", "DEFAULT_LINKS_M", "DETECTORS", "EVENT_METHODS", "KINEMATIC", "AutoEvents", "ContactEvents",
-    "EventDetector", "EventOffset", "FileEvents", "FootVelocityEvents", "ForcePlateEvents", "GaitEvents",
-    "HeightEvents", "HighPassEvents", "OffsetEvents", "ShankEvents", "ZeniEvents", "calibrate_offsets",
-    "choose_detector", "debounce", "detect_events", "detect_with", "lowpass", "match_errors", "reference_times",
+    "AUTO_ORDER", "DEFAULT_LINKS_M", "DETECTORS", "EVENT_METHODS", "KINEMATIC", "AutoEvents", "CalibratedEvents",
+    "ContactEvents", "ErrorStats", "EventCalibration", "EventDetector", "EventOffset", "FileEvents",
+    "FootVelocityEvents", "ForcePlateEvents", "GaitEvents", "HeightEvents", "HighPassEvents", "OffsetEvents",
+    "ShankEvents", "ZeniEvents", "calibrate", "calibrate_offsets", "choose_detector", "debounce", "describe_method",
+    "detect_events", "detect_with", "error_table", "lowpass", "match_errors", "read_calibration", "reference_times",
     "runs",
 ]
 
@@ -90,6 +97,27 @@ NEEDS = {
     "shank": "at least 3 strides of joint angles",
 }
 EVENT_METHODS = ("auto", *DETECTORS)
+#: What each detector is, in words (reports).
+DESCRIPTIONS = {
+    "file": "the events stored in the file (C3D EVENT section)",
+    "forceplate": "force-plate threshold crossings",
+    "contacts": "the MVNX footContacts of the Xsens software",
+    "velocity": "the foot-velocity detector (O'Connor et al. 2007 family)",
+    "highpass": "the high-pass heel and toe position detector (Desailly et al. 2009)",
+    "zeni": "the Zeni et al. (2008) foot-position detector",
+    "shank": "the shank angular-velocity detector (after Aminian et al. 2002)",
+    "height": "Zeni's rule on the two-link foot position from the joint angles",
+}
+#: Uncalibrated heel-strike bias (mean error, ms; negative = early) of each kinematic detector on the real trials
+#: of docs/validation.md, "Event detection" (left/right, treadmill SI02 and the children's straight walks,
+#: against their file events): the known bias a report states when no calibration was made.
+VALIDATED_HEEL_STRIKE_BIAS_MS = {
+    "velocity": (-11.5, 0.9),
+    "highpass": (-32.5, -24.0),
+    "zeni": (-39.2, -27.0),
+    "shank": (-31.1, -22.7),
+    "height": (-41.7, -29.0),
+}
 
 
 class EventDetector(Protocol):
@@ -207,3 +235,32 @@ def detect_events(leg: LegKinematics, method: str = "auto", *, offset_frames: in
         An unknown method, or one whose data the recording lacks.
     """
     return detect_with(choose_detector(leg, method), leg, offset_frames=offset_frames)
+
+
+def describe_method(detector) -> str:
+    """What a detector object is and its known heel-strike bias, in one sentence (for reports).
+
+    A :class:`CalibratedEvents` states its measured bias per side and that it
+    is corrected; a kinematic detector without calibration states that its bias
+    here is unknown and the range measured on the validation trials
+    (:data:`VALIDATED_HEEL_STRIKE_BIAS_MS`); recorded events state their source.
+    """
+    if isinstance(detector, CalibratedEvents):
+        cal = detector.calibration
+        trials = f"{len(cal.files)} trial{'s' if len(cal.files) != 1 else ''}"
+        return (f"Gait events by {DESCRIPTIONS.get(cal.detector, cal.detector)} ({cal.detector}) from kinematics, "
+                f"calibrated on the {cal.reference.replace('+', ' or ').replace('forceplate', 'force-plate')} "
+                f"events of {trials}: before correction its {cal.bias_words()}; every event is shifted by "
+                "its side's mean error.")
+    if isinstance(detector, AutoEvents):
+        ranges = ", ".join(f"{name} {lo:+.0f} to {hi:+.0f} ms" for name, (lo, hi) in VALIDATED_HEEL_STRIKE_BIAS_MS.items())
+        return ("Gait events per cycle from the recording's own events where it has them (file events, else force "
+                "plates, else MVNX foot contacts), else by the most accurate kinematic detector the file allows, "
+                f"not calibrated (heel-strike bias on the validation trials: {ranges}).")
+    name = detector.name
+    if name in VALIDATED_HEEL_STRIKE_BIAS_MS:
+        lo, hi = VALIDATED_HEEL_STRIKE_BIAS_MS[name]
+        return (f"Gait events by {DESCRIPTIONS[name]} ({name}) from kinematics, not calibrated: its bias in this "
+                f"laboratory is unknown; on the validation trials its heel strikes were {lo:+.1f} to {hi:+.1f} ms "
+                "from the recorded events (gait calibrate-events measures and corrects it).")
+    return f"Gait events from {DESCRIPTIONS.get(name, name)} ({name})."
