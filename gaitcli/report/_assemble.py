@@ -40,7 +40,7 @@ def model_info(model, model_path: str | Path) -> ModelInfo:
         version=str(meta.get("gaitcli_version", "")),
         phases_spec=spec,
         side=model.side,
-        events=model.pipeline.describe(),
+        events=f"{model.pipeline.describe()}. {model.pipeline.describe_events()}",
         phase_names=names,
         cohort_subjects=tuple(model.cohort_["subjects"]),
         cohort_cycles=int(model.cohort_["n_cycles"]),
