@@ -409,7 +409,10 @@ def build_pipeline(*, events: str | None = None, calibration: Path | None = None
         raise GaitUsageError("--event-offset with --event-calibration; expected one: the calibration's offsets are "
                              "measured, --event-offset is set by hand")
     cal = read_calibration(calibration) if calibration is not None else None
-    detector = event_detector(events) if events is not None or cal is None else detector_of(cal, source=str(calibration))
+    if events is None and cal is not None:
+        detector = detector_of(cal, source=str(calibration))
+    else:
+        detector = event_detector("auto" if events is None else events)
     return Pipeline(DerivativeFilter(window_s=sg_window_s, order=sg_order),
                     calibrated(detector, cal, source=str(calibration)), offset, CycleBounds(min_s, max_s),
                     phase_model(phases))

@@ -566,6 +566,7 @@ def test_every_numeric_option_with_hostile_values(tmp_path, rec, cohort):
     base = {  # cheap runs: valid values end quickly, with exit 0 or a one-line data/usage error
         "ingest": ("ingest", rec),
         "cycles": ("cycles", rec),
+        "calibrate-events": ("calibrate-events", rec, "-o", tmp_path / "cal.json"),
         "train": ("train", rec, "-o", tmp_path / "m.gaitref"),
         "score": ("score", model, rec, "--format", "json"),
         "simulate": ("simulate", a_file),
