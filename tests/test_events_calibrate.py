@@ -255,7 +255,7 @@ def test_describe_states_the_detector_and_its_bias(trial):
     assert runner.invoke(app, ["calibrate-events", str(path), "-o", str(cal_file)]).exit_code == 0
     cal = EventCalibration.from_dict(json.loads(cal_file.read_text()))
     text = Pipeline(events=CalibratedEvents(FootVelocityEvents(), cal)).describe_events()
-    assert text.startswith("Gait events by the foot-velocity detector (O'Connor et al. 2007 family) (velocity) "
+    assert text.startswith("Gait events by the foot-velocity detector (velocity; O'Connor et al. 2007 family) "
                            "from kinematics, calibrated on the file events of 1 trial: before correction its heel "
                            "strikes")
     assert "20.0 ms late on the right (SD 0.0 ms" in text and "toe-offs 10.0 ms late on the left" in text
@@ -340,7 +340,7 @@ def calibrated_model(tmp_path_factory):
     res = runner.invoke(app, ["train", str(root / "ref"), "-o", str(model), "--side", "left", "--rbf-step1", "10",
                               "--rbf-step2", "20", "--event-calibration", str(cal_file), "--jobs", "1"])
     assert res.exit_code == 0, res.output
-    assert "gait: note: Gait events by the Zeni et al. (2008) foot-position detector (zeni)" in res.stderr
+    assert "gait: note: Gait events by the foot-position detector (zeni; Zeni et al. 2008)" in res.stderr
     return root, model, cal, cal_file
 
 
@@ -372,6 +372,6 @@ def test_model_stores_the_calibration_and_score_uses_it(calibrated_model, tmp_pa
     rep = runner.invoke(app, ["report", str(scores), "--model", str(model), "-o", str(out)])
     assert rep.exit_code == 0, rep.output
     text = " ".join(out.read_text().split())
-    assert ("Gait events by the Zeni et al. (2008) foot-position detector (zeni) from kinematics, calibrated on the "
+    assert ("Gait events by the foot-position detector (zeni; Zeni et al. 2008) from kinematics, calibrated on the "
             "force-plate events of 1 trial: before correction its heel strikes 30.0 ms early on the left (SD 4.0 ms, "
             "12 events) and 20.0 ms early on the right (SD 5.0 ms, 11 events)") in text

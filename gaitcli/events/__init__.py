@@ -97,16 +97,16 @@ NEEDS = {
     "shank": "at least 3 strides of joint angles",
 }
 EVENT_METHODS = ("auto", *DETECTORS)
-#: What each detector is, in words (reports).
+#: What each detector is, in words, and its reference (reports).
 DESCRIPTIONS = {
-    "file": "the events stored in the file (C3D EVENT section)",
-    "forceplate": "force-plate threshold crossings",
-    "contacts": "the MVNX footContacts of the Xsens software",
-    "velocity": "the foot-velocity detector (O'Connor et al. 2007 family)",
-    "highpass": "the high-pass heel and toe position detector (Desailly et al. 2009)",
-    "zeni": "the Zeni et al. (2008) foot-position detector",
-    "shank": "the shank angular-velocity detector (after Aminian et al. 2002)",
-    "height": "Zeni's rule on the two-link foot position from the joint angles",
+    "file": ("the events stored in the file (C3D EVENT section)", ""),
+    "forceplate": ("force-plate threshold crossings", ""),
+    "contacts": ("the MVNX footContacts of the Xsens software", ""),
+    "velocity": ("the foot-velocity detector", "O'Connor et al. 2007 family"),
+    "highpass": ("the high-pass heel and toe position detector", "Desailly et al. 2009"),
+    "zeni": ("the foot-position detector", "Zeni et al. 2008"),
+    "shank": ("the shank angular-velocity detector", "after Aminian et al. 2002"),
+    "height": ("Zeni's rule on the two-link foot position from the joint angles", ""),
 }
 #: Uncalibrated heel-strike bias (mean error, ms; negative = early) of each kinematic detector on the real trials
 #: of docs/validation.md, "Event detection" (left/right, treadmill SI02 and the children's straight walks,
@@ -237,6 +237,12 @@ def detect_events(leg: LegKinematics, method: str = "auto", *, offset_frames: in
     return detect_with(choose_detector(leg, method), leg, offset_frames=offset_frames)
 
 
+def _named(name: str) -> str:
+    """``the foot-velocity detector (velocity; O'Connor et al. 2007 family)``."""
+    what, ref = DESCRIPTIONS.get(name, (name, ""))
+    return f"{what} ({name}{'; ' + ref if ref else ''})"
+
+
 def describe_method(detector) -> str:
     """What a detector object is and its known heel-strike bias, in one sentence (for reports).
 
@@ -248,10 +254,9 @@ def describe_method(detector) -> str:
     if isinstance(detector, CalibratedEvents):
         cal = detector.calibration
         trials = f"{len(cal.files)} trial{'s' if len(cal.files) != 1 else ''}"
-        return (f"Gait events by {DESCRIPTIONS.get(cal.detector, cal.detector)} ({cal.detector}) from kinematics, "
-                f"calibrated on the {cal.reference.replace('+', ' or ').replace('forceplate', 'force-plate')} "
-                f"events of {trials}: before correction its {cal.bias_words()}; every event is shifted by "
-                "its side's mean error.")
+        return (f"Gait events by {_named(cal.detector)} from kinematics, calibrated on the "
+                f"{cal.reference.replace('+', ' or ').replace('forceplate', 'force-plate')} events of {trials}: "
+                f"before correction its {cal.bias_words()}; every event is shifted by its side's mean error.")
     if isinstance(detector, AutoEvents):
         ranges = ", ".join(f"{name} {lo:+.0f} to {hi:+.0f} ms" for name, (lo, hi) in VALIDATED_HEEL_STRIKE_BIAS_MS.items())
         return ("Gait events per cycle from the recording's own events where it has them (file events, else force "
@@ -260,7 +265,7 @@ def describe_method(detector) -> str:
     name = detector.name
     if name in VALIDATED_HEEL_STRIKE_BIAS_MS:
         lo, hi = VALIDATED_HEEL_STRIKE_BIAS_MS[name]
-        return (f"Gait events by {DESCRIPTIONS[name]} ({name}) from kinematics, not calibrated: its bias in this "
-                f"laboratory is unknown; on the validation trials its heel strikes were {lo:+.1f} to {hi:+.1f} ms "
-                "from the recorded events (gait calibrate-events measures and corrects it).")
-    return f"Gait events from {DESCRIPTIONS.get(name, name)} ({name})."
+        return (f"Gait events by {_named(name)} from kinematics, not calibrated: its bias in this laboratory is "
+                f"unknown; on the validation trials its heel strikes were {lo:+.1f} to {hi:+.1f} ms from the "
+                "recorded events (gait calibrate-events measures and corrects it).")
+    return f"Gait events from {_named(name)}."

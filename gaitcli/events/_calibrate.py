@@ -348,9 +348,9 @@ class EventCalibration:
         if (not isinstance(det, Mapping) or sorted(det) != ["name", "params"] or not isinstance(det["name"], str)
                 or not isinstance(det["params"], Mapping)):
             raise ValueError("detector; expected {\"name\": ..., \"params\": {...}}")
-        if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+        if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v >= 0
                    for v in det["params"].values()):
-            raise ValueError("detector.params; expected finite numbers")
+            raise ValueError("detector.params; expected finite numbers >= 0")
         if d["reference"] not in ("file", "forceplate", "file+forceplate"):
             raise ValueError(f"reference {d['reference']!r}; expected file, forceplate or file+forceplate")
         lag = d["max_lag_s"]
