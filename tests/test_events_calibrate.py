@@ -299,11 +299,18 @@ def test_bad_inputs_are_one_line_errors(trial, tmp_path, mvnx_factory):
     assert not (tmp_path / "x.json").exists() and not (tmp_path / "y.json").exists()
     broken = tmp_path / "broken.json"
     broken.write_text("{")
+    a_list = tmp_path / "list.json"
+    a_list.write_text("[]")
+    huge = tmp_path / "huge.json"
+    huge.write_text(" " * (2 << 20))
     edited = tmp_path / "edited.json"
     edited.write_text(json.dumps({**json.loads(cal.read_text()), "max_lag_s": 0}))
     for args, code_expected, words in [
         (("--event-calibration", tmp_path / "missing.json"), 2, "no such event calibration file"),
         (("--event-calibration", broken), 1, "not JSON"),
+        (("--event-calibration", a_list), 1, "expected a JSON object"),
+        (("--event-calibration", huge), 1, "at most 1 MiB"),
+        (("--event-calibration", tmp_path), 2, "is a directory"),
         (("--event-calibration", edited), 1, "max_lag_s 0"),
         (("--event-calibration", cal, "--events", "zeni"), 2, "the calibration is of velocity"),
         (("--event-calibration", cal, "--events", "velocity:cutoff_hz=8"), 2, "not of velocity:cutoff_hz=8"),
@@ -375,3 +382,19 @@ def test_model_stores_the_calibration_and_score_uses_it(calibrated_model, tmp_pa
     assert ("Gait events by the foot-position detector (zeni; Zeni et al. 2008) from kinematics, calibrated on the "
             "force-plate events of 1 trial: before correction its heel strikes 30.0 ms early on the left (SD 4.0 ms, "
             "12 events) and 20.0 ms early on the right (SD 5.0 ms, 11 events)") in text
+
+
+@pytest.mark.slow
+def test_an_edited_calibration_in_a_model_file_is_refused(calibrated_model, tmp_path):
+    from gaitcli.errors import GaitDataError
+    from gaitcli.model import ReferenceModel
+    from gaitcli.modelfile import read_model, write_model
+
+    _, model, _, _ = calibrated_model
+    meta, arrays = read_model(model)
+    meta["params"]["pipeline"]["events"]["calibration"]["sides"]["left"]["heel_strike_s"] = 5.0
+    path = tmp_path / "edited.gaitref"
+    write_model(path, meta, arrays)
+    with pytest.raises(GaitDataError, match="sides.left: heel_strike_s 5.0; expected at most 0.2 s") as info:
+        ReferenceModel.load(path)
+    assert "\n" not in str(info.value)
