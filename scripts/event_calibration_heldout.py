@@ -7,12 +7,12 @@ What ``gait calibrate-events FILES -o CAL`` and ``--check CAL`` compute (:func:`
 evaluated events:
 
 * treadmill SI02: split fixed at the middle of the trial (``--window-s :MID`` / ``MID:``); calibrate on
-  the file events of one half, evaluate on the other, both ways (the detector always sees the whole
-  trial);
+  the file events (and, separately, the force-plate events) of one half, evaluate on the other, both
+  ways (the detector always sees the whole trial);
 * the six children (biomechzoo): leave one subject out, (a) the six straight walks (one per child, so
   also leave-one-file-out), (b) every trial with events (straight and turn; HC036A23 has none).
 
-Errors are detected minus reference (file events), ms; negative = early.  Prints Markdown tables.
+Errors are detected minus reference (the children: file events), ms; negative = early.  Prints Markdown tables.
 """
 
 from __future__ import annotations
@@ -38,10 +38,10 @@ def legs_of(path: Path):
     return Pipeline().legs(InputFile(path, path.parent.name), "both")
 
 
-def pooled_errors(legs, detector, lag, window=None):
+def pooled_errors(legs, detector, lag, window=None, source="file"):
     out = {(s, k): [] for s in SIDES for k in KINDS}
     for leg in legs:
-        ref = reference_times(leg, "file")
+        ref = reference_times(leg, source)
         if ref is None or not detector.available(leg):
             continue
         for kind, e in leg_errors(leg, detector, ref[1], max_lag_s=lag, window_s=window).items():
@@ -81,16 +81,17 @@ def main() -> int:
     t = legs[0].time_s
     mid = 0.5 * (t[0] + t[-1])
     halves = ((-np.inf, mid), (mid, np.inf))
-    results = {}
-    for name, det in dets.items():
-        cal_e, raw_e = {(s, k): [] for s in SIDES for k in KINDS}, {(s, k): [] for s in SIDES for k in KINDS}
-        for fit, held in (halves, halves[::-1]):
-            cal, _ = calibrate(legs, name, det, reference="file", max_lag_s=lag, window_s=fit)
-            add(cal_e, pooled_errors(legs, CalibratedEvents(det, cal), lag, held))
-            add(raw_e, pooled_errors(legs, det, lag, held))
-        results[name] = (cal_e, raw_e)
-    print(table(f"Treadmill SI02: calibrated on one half (split at {mid:.2f} s), evaluated on the other, both ways",
-                results))
+    for source, least in (("file", 5), ("forceplate", 4)):
+        results = {}
+        for name, det in dets.items():
+            cal_e, raw_e = {(s, k): [] for s in SIDES for k in KINDS}, {(s, k): [] for s in SIDES for k in KINDS}
+            for fit, held in (halves, halves[::-1]):
+                cal, _ = calibrate(legs, name, det, reference=source, max_lag_s=lag, window_s=fit, min_events=least)
+                add(cal_e, pooled_errors(legs, CalibratedEvents(det, cal), lag, held, source))
+                add(raw_e, pooled_errors(legs, det, lag, held, source))
+            results[name] = (cal_e, raw_e)
+        print(table(f"Treadmill SI02 against its {source} events: calibrated on one half (split at {mid:.3f} s), "
+                    "evaluated on the other, both ways", results))
 
     kids = sorted((args.real / "biomechzoo_children").glob("*/*.c3d.gz"))
     trials = {p: legs_of(p) for p in kids}

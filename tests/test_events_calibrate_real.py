@@ -82,3 +82,19 @@ def test_children_leave_one_child_out_removes_the_bias(tmp_path):
         assert abs(total / n) <= 5.0 and abs_total / n <= 10.0, (side, total / n, abs_total / n)
         n, total, abs_total = pooled[(side, "toe_off")]
         assert abs(total / n) <= 5.0 and abs_total / n <= 10.0, (side, total / n, abs_total / n)
+
+
+def test_treadmill_force_plates_are_a_reference_too(tmp_path):
+    import json
+
+    path = real_file("treadmill_si02_gaitalytics.c3d")
+    out = tmp_path / "plates.json"
+    df = table(runner.invoke(app, ["calibrate-events", str(path), "--reference", "forceplate", "-o", str(out)]))
+    cal = json.loads(out.read_text())
+    assert cal["reference"] == "forceplate"
+    for side in SIDES:
+        hs = df.loc[(side, "heel_strike")]
+        assert hs.n_reference >= 10 and hs.n_matched >= hs.n_reference - 1
+        # velocity against the plates before correction: a few ms (docs/validation.md), never Zeni's -25 ms
+        assert abs(hs.mean_ms) <= 6.0 and hs.mae_ms <= 12.0
+        assert cal["sides"][side]["heel_strike_s"] == pytest.approx(-hs.mean_ms / 1000.0, abs=1e-6)

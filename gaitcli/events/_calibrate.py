@@ -32,6 +32,7 @@ import numpy as np
 
 from gaitcli.errors import GaitDataError, GaitUsageError
 from gaitcli.events._base import GaitEvents, shift
+from gaitcli.events._recorded import ForcePlateEvents
 from gaitcli.kinematics import LegKinematics
 
 #: Event kinds, as attribute names of :class:`GaitEvents`.
@@ -49,15 +50,28 @@ CALIBRATION_VERSION = 1
 MIN_EVENTS = 5
 
 
+def recorded_times(leg: LegKinematics, source: str) -> dict | None:
+    """``{(side, kind): times}`` of one reference source of a leg's recording, or None.
+
+    ``file``: the recording's stored events; ``forceplate``: those stored under
+    that name, else the events :class:`~gaitcli.events.ForcePlateEvents` finds
+    on the leg's force plates (at the analog rate).
+    """
+    found = (leg.recorded_events or {}).get(source)
+    if found is None and source == "forceplate":
+        plates = ForcePlateEvents()
+        found = plates.event_times(leg.forceplates, leg.feet, leg.time_s) if plates.available(leg) else None
+    return found
+
+
 def reference_times(leg: LegKinematics, source: str | None = None) -> tuple[str, dict[str, np.ndarray]] | None:
     """Reference event times (seconds) of a leg by kind: the file's events, else the force plates'.
 
     Returns ``(source, {"heel_strike": times, "toe_off": times})`` or None when
     the leg has no reference events.
     """
-    events = leg.recorded_events or {}
     for name in (source,) if source else REFERENCE_SOURCES:
-        found = events.get(name)
+        found = recorded_times(leg, name)
         if found and any((leg.side, k) in found for k in KINDS):
             return name, {k: np.asarray(found.get((leg.side, k), np.zeros(0)), dtype=float) for k in KINDS}
     return None
