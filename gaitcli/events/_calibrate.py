@@ -23,6 +23,7 @@ are applied, so a calibration made at 100 Hz applies at 60 Hz.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import re
 from dataclasses import dataclass, replace
@@ -30,6 +31,7 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
+from gaitcli.dataset import check_input_file, sha256_file
 from gaitcli.errors import GaitDataError, GaitUsageError
 from gaitcli.events._base import GaitEvents, shift
 from gaitcli.events._recorded import ForcePlateEvents
@@ -215,23 +217,21 @@ class EventOffset:
         return cls(**out)
 
 
-def _errors_by_side(legs: Iterable[LegKinematics], detectors: Mapping[str, object], *, max_lag_s: float,
-                    source: str | None, window_s) -> tuple[dict, bool]:
-    """``{(name, side): {kind: [errors]}}`` over the legs with reference events, and whether any had them."""
-    errors: dict[tuple[str, str], dict[str, list]] = {}
-    any_reference = False
+def side_errors(legs: Iterable[LegKinematics], detector, *, reference: str | None = None, max_lag_s: float = 0.15,
+                window_s: tuple[float, float] | None = None) -> dict[tuple[str, str], np.ndarray]:
+    """Signed errors (s, NaN = missed) of a detector by (side, kind), pooled over the legs with reference events.
+
+    Legs without reference events (:func:`reference_times`), or on which the
+    detector cannot run, are skipped.
+    """
+    errors: dict[tuple[str, str], list] = {(s, k): [] for s in SIDES for k in KINDS}
     for leg in legs:
-        ref = reference_times(leg, source)
-        if ref is None:
+        ref = reference_times(leg, reference)
+        if ref is None or not detector.available(leg):
             continue
-        any_reference = True
-        for name, detector in detectors.items():
-            if not detector.available(leg):
-                continue
-            slot = errors.setdefault((name, leg.side), {k: [] for k in KINDS})
-            for kind, err in leg_errors(leg, detector, ref[1], max_lag_s=max_lag_s, window_s=window_s).items():
-                slot[kind].extend(err)
-    return errors, any_reference
+        for kind, err in leg_errors(leg, detector, ref[1], max_lag_s=max_lag_s, window_s=window_s).items():
+            errors[(leg.side, kind)].extend(err)
+    return {key: np.asarray(v, dtype=float) for key, v in errors.items()}
 
 
 def calibrate_offsets(
@@ -271,15 +271,17 @@ def calibrate_offsets(
     GaitUsageError
         No leg has reference events.
     """
-    errors, any_reference = _errors_by_side(legs, detectors, max_lag_s=max_lag_s, source=source, window_s=window_s)
-    if not any_reference:
+    legs = list(legs)
+    if not any(reference_times(leg, source) for leg in legs):
         raise GaitUsageError("no file or force-plate events in the calibration files; expected C3D trials with "
                              "Foot Strike/Foot Off events or force plates")
     out = {}
-    for key, by_kind in errors.items():
-        stats = [ErrorStats.of(by_kind[k]) for k in KINDS]
-        if any(s.n_matched for s in stats):
-            out[key] = EventOffset.from_stats(*stats)
+    for name, detector in detectors.items():
+        errors = side_errors(legs, detector, reference=source, max_lag_s=max_lag_s, window_s=window_s)
+        for side in SIDES:
+            stats = [ErrorStats.of(errors[(side, k)]) for k in KINDS]
+            if any(st.n_matched for st in stats):
+                out[(name, side)] = EventOffset.from_stats(*stats)
     return out
 
 
@@ -421,12 +423,6 @@ class EventCalibration:
                          for kind, label in (("heel_strike", "heel strikes"), ("toe_off", "toe-offs")))
 
 
-def _sha256(path: str) -> str:
-    from gaitcli.dataset import sha256_file
-
-    return sha256_file(path)
-
-
 def calibrate(
     legs: Iterable[LegKinematics],
     name: str,
@@ -473,7 +469,6 @@ def calibrate(
     """
     legs = list(legs)
     sources: set[str] = set()
-    errors: dict[tuple[str, str], list] = {(s, k): [] for s in SIDES for k in KINDS}
     by_file: dict[str, list[LegKinematics]] = {}
     for leg in legs:
         by_file.setdefault(leg.path, []).append(leg)
@@ -485,17 +480,14 @@ def calibrate(
             raise GaitDataError(f"{what}; calibrating --events {name} needs trials with Foot Strike/Foot Off "
                                 "events or force plates", file=path)
         for leg, ref in refs:
-            if ref is None:
-                continue
-            if not detector.available(leg):
+            if ref is not None and not detector.available(leg):
                 from gaitcli.events import NEEDS
 
                 raise GaitUsageError(f"{leg.side}: --events {name} needs {NEEDS.get(name, 'data')}, which this "
                                      "file lacks", file=path)
-            sources.add(ref[0])
-            for kind, err in leg_errors(leg, detector, ref[1], max_lag_s=max_lag_s, window_s=window_s).items():
-                errors[(leg.side, kind)].extend(err)
-    stats = {key: ErrorStats.of(np.asarray(v)) for key, v in errors.items()}
+            sources.update([ref[0]] if ref is not None else [])
+    errors = side_errors(legs, detector, reference=reference, max_lag_s=max_lag_s, window_s=window_s)
+    stats = {key: ErrorStats.of(v) for key, v in errors.items()}
     for (side, kind), s in stats.items():
         if s.n_matched < min_events:
             raise GaitDataError(
@@ -512,7 +504,7 @@ def calibrate(
                                     "these trials)", file=", ".join(by_file)[:200])
     params = {f.name: getattr(detector, f.name) for f in dataclasses.fields(detector)}
     cal = EventCalibration(name, params, offsets, "+".join(s for s in REFERENCE_SOURCES if s in sources), max_lag_s,
-                           window_s, tuple((p, _sha256(p)) for p in by_file))
+                           window_s, tuple((p, sha256_file(p)) for p in by_file))
     return cal, stats
 
 
@@ -530,10 +522,6 @@ def read_calibration(path) -> EventCalibration:
     GaitDataError
         Not JSON, or a field missing, unknown or out of range (named).
     """
-    import json
-
-    from gaitcli.dataset import check_input_file
-
     check_input_file(path, "event calibration", MAX_CALIBRATION_BYTES)
     try:
         with open(path, encoding="utf-8") as fh:
@@ -556,14 +544,8 @@ def error_table(legs: Iterable[LegKinematics], detector, *, reference: str | Non
 
     For checking a calibration on trials it was not made from.
     """
-    errors: dict[tuple[str, str], list] = {(s, k): [] for s in SIDES for k in KINDS}
-    for leg in legs:
-        ref = reference_times(leg, reference)
-        if ref is None or not detector.available(leg):
-            continue
-        for kind, err in leg_errors(leg, detector, ref[1], max_lag_s=max_lag_s, window_s=window_s).items():
-            errors[(leg.side, kind)].extend(err)
-    return {key: ErrorStats.of(np.asarray(v)) for key, v in errors.items()}
+    errors = side_errors(legs, detector, reference=reference, max_lag_s=max_lag_s, window_s=window_s)
+    return {key: ErrorStats.of(v) for key, v in errors.items()}
 
 
 @dataclass(frozen=True)
