@@ -279,6 +279,8 @@ def test_bad_inputs_are_one_line_errors(trial, tmp_path, mvnx_factory):
 
     code, line = run("calibrate-events", plain, "-o", tmp_path / "x.json")
     assert code == 1 and str(plain) in line and "no file or force-plate events" in line
+    code, line = run("calibrate-events", plain, "--check", cal)
+    assert code == 1 and str(plain) in line and "no file or force-plate events" in line
     mvnx, _ = mvnx_factory("t.mvnx")
     code, line = run("calibrate-events", mvnx, "--reference", "forceplate", "-o", tmp_path / "x.json")
     assert code == 1 and "no force-plate events" in line

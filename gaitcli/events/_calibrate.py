@@ -423,6 +423,39 @@ class EventCalibration:
                          for kind, label in (("heel_strike", "heel strikes"), ("toe_off", "toe-offs")))
 
 
+def _check_references(legs: list[LegKinematics], name: str, detector, reference: str | None):
+    """Legs by file, and the reference sources they use; every file must have reference events.
+
+    Raises
+    ------
+    GaitDataError
+        A file without reference events.
+    GaitUsageError
+        The detector cannot run on a leg with reference events.
+    """
+    sources: set[str] = set()
+    by_file: dict[str, list[LegKinematics]] = {}
+    for leg in legs:
+        by_file.setdefault(leg.path, []).append(leg)
+    for path, file_legs in by_file.items():
+        refs = [(leg, reference_times(leg, reference)) for leg in file_legs]
+        if all(ref is None for _, ref in refs):
+            what = {"file": "no events in the file (C3D EVENT section)",
+                    "forceplate": "no force-plate events"}.get(reference, "no file or force-plate events")
+            raise GaitDataError(f"{what}; measuring --events {name} needs trials with Foot Strike/Foot Off "
+                                "events or force plates", file=path)
+        for leg, ref in refs:
+            if ref is None:
+                continue
+            if not detector.available(leg):
+                from gaitcli.events import NEEDS
+
+                raise GaitUsageError(f"{leg.side}: --events {name} needs {NEEDS.get(name, 'data')}, which this "
+                                     "file lacks", file=path)
+            sources.add(ref[0])
+    return by_file, sources
+
+
 def calibrate(
     legs: Iterable[LegKinematics],
     name: str,
@@ -468,24 +501,7 @@ def calibrate(
         The detector needs data a trial lacks.
     """
     legs = list(legs)
-    sources: set[str] = set()
-    by_file: dict[str, list[LegKinematics]] = {}
-    for leg in legs:
-        by_file.setdefault(leg.path, []).append(leg)
-    for path, file_legs in by_file.items():
-        refs = [(leg, reference_times(leg, reference)) for leg in file_legs]
-        if all(ref is None for _, ref in refs):
-            what = {"file": "no events in the file (C3D EVENT section)",
-                    "forceplate": "no force-plate events"}.get(reference, "no file or force-plate events")
-            raise GaitDataError(f"{what}; calibrating --events {name} needs trials with Foot Strike/Foot Off "
-                                "events or force plates", file=path)
-        for leg, ref in refs:
-            if ref is not None and not detector.available(leg):
-                from gaitcli.events import NEEDS
-
-                raise GaitUsageError(f"{leg.side}: --events {name} needs {NEEDS.get(name, 'data')}, which this "
-                                     "file lacks", file=path)
-            sources.update([ref[0]] if ref is not None else [])
+    by_file, sources = _check_references(legs, name, detector, reference)
     errors = side_errors(legs, detector, reference=reference, max_lag_s=max_lag_s, window_s=window_s)
     stats = {key: ErrorStats.of(v) for key, v in errors.items()}
     for (side, kind), s in stats.items():
@@ -540,10 +556,13 @@ def read_calibration(path) -> EventCalibration:
 
 def error_table(legs: Iterable[LegKinematics], detector, *, reference: str | None = None, max_lag_s: float = 0.15,
                 window_s: tuple[float, float] | None = None) -> dict[tuple[str, str], ErrorStats]:
-    """``{(side, kind): ErrorStats}`` of a detector (corrected or not) on the legs with reference events.
+    """``{(side, kind): ErrorStats}`` of a detector (corrected or not) on trials with reference events.
 
-    For checking a calibration on trials it was not made from.
+    For checking a calibration on trials it was not made from; every file must
+    have reference events, as for :func:`calibrate`.
     """
+    legs = list(legs)
+    _check_references(legs, detector.name, detector, reference)
     errors = side_errors(legs, detector, reference=reference, max_lag_s=max_lag_s, window_s=window_s)
     return {key: ErrorStats.of(v) for key, v in errors.items()}
 
