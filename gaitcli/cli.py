@@ -493,11 +493,6 @@ class ReferenceOpt(str, Enum):
     forceplate = "forceplate"
 
 
-#: Columns of the ``gait calibrate-events`` table.
-CALIBRATION_COLUMNS = ("detector", "calibrated", "side", "event", "n_reference", "n_matched", "mean_ms", "sd_ms",
-                       "mae_ms", "max_abs_ms", "offset_ms")
-
-
 def parse_window(text: str | None) -> tuple[float, float] | None:
     """``--window-s START:END`` (either side may be empty) -> (start, end) seconds, or None."""
     if text is None:
@@ -548,7 +543,7 @@ def calibrate_events(
     import pandas as pd
 
     from gaitcli.dataset import resolve_inputs
-    from gaitcli.events import KINEMATIC, calibrate, error_table, read_calibration
+    from gaitcli.events import ERROR_COLUMNS, KINEMATIC, calibrate, error_rows, error_table, read_calibration
     from gaitcli.io.tables import csv_text, write_text
     from gaitcli.pipeline import Pipeline, calibrated, detector_of, event_detector
 
@@ -576,15 +571,8 @@ def calibrate_events(
         stats = error_table(legs, detector, reference=ref, max_lag_s=lag, window_s=window)
         offsets = None
 
-    def ms(v: float) -> float:
-        return round(1000.0 * v, 3) + 0.0 if math.isfinite(v) else math.nan  # + 0.0: no "-0.0"
-
-    rows = [{"detector": detector.name, "calibrated": cal is not None, "side": side, "event": kind,
-             "n_reference": s.n_reference, "n_matched": s.n_matched, "mean_ms": ms(s.mean_s), "sd_ms": ms(s.sd_s),
-             "mae_ms": ms(s.mae_s), "max_abs_ms": ms(s.max_abs_s),
-             "offset_ms": ms(getattr(offsets[side], f"{kind}_s")) if offsets else math.nan}
-            for (side, kind), s in stats.items()]
-    write_text(csv_text(pd.DataFrame(rows, columns=list(CALIBRATION_COLUMNS))), None)
+    rows = error_rows(detector.name, stats, offsets, calibrated=cal is not None)
+    write_text(csv_text(pd.DataFrame(rows, columns=list(ERROR_COLUMNS))), None)
     if cal is None:
         write_text(json.dumps(made.to_dict(), indent=1) + "\n", out)
         err.print(f"gait: wrote {out}: {detector.name} {made.bias_words()}", markup=False)

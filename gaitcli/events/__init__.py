@@ -54,8 +54,8 @@ from gaitcli.errors import GaitUsageError
 from gaitcli.events._base import DEFAULT_LINKS_M, GaitEvents, debounce, lowpass, runs, shift
 from gaitcli.events._angular import ShankEvents
 from gaitcli.events._calibrate import (
-    CalibratedEvents, ErrorStats, EventCalibration, EventOffset, OffsetEvents, calibrate, calibrate_offsets, error_table,
-    match_errors, read_calibration, reference_times,
+    ERROR_COLUMNS, CalibratedEvents, ErrorStats, EventCalibration, EventOffset, OffsetEvents, calibrate,
+    calibrate_offsets, error_rows, error_table, match_errors, read_calibration, reference_times,
 )
 from gaitcli.events._contacts import ContactEvents
 from gaitcli.events._highpass import HighPassEvents
@@ -65,12 +65,12 @@ from gaitcli.events._recorded import FileEvents, ForcePlateEvents, choose_events
 from gaitcli.kinematics import LegKinematics
 
 __all__ = [
-    "AUTO_ORDER", "DEFAULT_LINKS_M", "DETECTORS", "EVENT_METHODS", "KINEMATIC", "AutoEvents", "CalibratedEvents",
-    "ContactEvents", "ErrorStats", "EventCalibration", "EventDetector", "EventOffset", "FileEvents",
-    "FootVelocityEvents", "ForcePlateEvents", "GaitEvents", "HeightEvents", "HighPassEvents", "OffsetEvents",
-    "ShankEvents", "ZeniEvents", "calibrate", "calibrate_offsets", "choose_detector", "debounce", "describe_method",
-    "detect_events", "detect_with", "error_table", "lowpass", "match_errors", "read_calibration", "reference_times",
-    "runs",
+    "AUTO_ORDER", "DEFAULT_LINKS_M", "DETECTORS", "ERROR_COLUMNS", "EVENT_METHODS", "KINEMATIC", "AutoEvents",
+    "CalibratedEvents", "ContactEvents", "ErrorStats", "EventCalibration", "EventDetector", "EventOffset",
+    "FileEvents", "FootVelocityEvents", "ForcePlateEvents", "GaitEvents", "HeightEvents", "HighPassEvents",
+    "OffsetEvents", "ShankEvents", "ZeniEvents", "calibrate", "calibrate_offsets", "choose_detector", "debounce",
+    "describe_method", "detect_events", "detect_with", "error_rows", "error_table", "lowpass", "match_errors",
+    "read_calibration", "reference_times", "runs",
 ]
 
 #: Detector classes by ``--events`` name, in the ``auto`` order (best first; see the module docstring).

@@ -524,6 +524,25 @@ def calibrate(
     return cal, stats
 
 
+#: Columns of the ``gait calibrate-events`` table (:func:`error_rows`).
+ERROR_COLUMNS = ("detector", "calibrated", "side", "event", "n_reference", "n_matched", "mean_ms", "sd_ms",
+                 "mae_ms", "max_abs_ms", "offset_ms")
+
+
+def error_rows(name: str, stats: Mapping[tuple[str, str], ErrorStats], offsets: Mapping[str, EventOffset] | None,
+               *, calibrated: bool) -> list[dict]:
+    """One row per side and kind, in ms (3 decimals; NaN where undefined), with the offset when one was made."""
+
+    def ms(v: float) -> float:
+        return round(1000.0 * v, 3) + 0.0 if math.isfinite(v) else math.nan  # + 0.0: no "-0.0"
+
+    return [{"detector": name, "calibrated": calibrated, "side": side, "event": kind, "n_reference": s.n_reference,
+             "n_matched": s.n_matched, "mean_ms": ms(s.mean_s), "sd_ms": ms(s.sd_s), "mae_ms": ms(s.mae_s),
+             "max_abs_ms": ms(s.max_abs_s),
+             "offset_ms": ms(getattr(offsets[side], f"{kind}_s")) if offsets else math.nan}
+            for (side, kind), s in stats.items()]
+
+
 #: Largest calibration file read, bytes.
 MAX_CALIBRATION_BYTES = 1 << 20
 
