@@ -228,7 +228,8 @@ def test_pipeline_round_trips_the_calibration_and_refuses_a_bad_one(trial):
         {**d["events"], "name": "auto", "params": {}},  # auto merges several sources
         {**d["events"], "extra": 1},
         {**d["events"], "calibration": {**d["events"]["calibration"], "reference": "contacts"}},
-        {**d["events"], "calibration": {**d["events"]["calibration"], "sides": {"left": d["events"]["calibration"]["sides"]["left"]}}},
+        {**d["events"], "calibration": {**d["events"]["calibration"],
+                                        "sides": {"left": d["events"]["calibration"]["sides"]["left"]}}},
         {**d["events"], "calibration": {**d["events"]["calibration"], "sides": {
             "left": {**d["events"]["calibration"]["sides"]["left"], "heel_strike_s": 0.5},
             "right": d["events"]["calibration"]["sides"]["right"]}}},

@@ -258,7 +258,8 @@ def describe_method(detector) -> str:
                 f"{cal.reference.replace('+', ' or ').replace('forceplate', 'force-plate')} events of {trials}: "
                 f"before correction its {cal.bias_words()}; every event is shifted by its side's mean error.")
     if isinstance(detector, AutoEvents):
-        ranges = ", ".join(f"{name} {lo:+.0f} to {hi:+.0f} ms" for name, (lo, hi) in VALIDATED_HEEL_STRIKE_BIAS_MS.items())
+        ranges = ", ".join(f"{name} {lo:+.0f} to {hi:+.0f} ms"
+                           for name, (lo, hi) in VALIDATED_HEEL_STRIKE_BIAS_MS.items())
         return ("Gait events per cycle from the recording's own events where it has them (file events, else force "
                 "plates, else MVNX foot contacts), else by the most accurate kinematic detector the file allows, "
                 f"not calibrated (heel-strike bias on the validation trials: {ranges}).")

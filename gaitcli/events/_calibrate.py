@@ -194,7 +194,8 @@ class EventOffset:
             >= 0, an offset beyond :data:`MAX_OFFSET_S`, a negative SD or MAE.
         """
         if not isinstance(d, Mapping):
-            raise ValueError(f"{str(d)[:40]!r}; expected an object with {', '.join(f.name for f in dataclasses.fields(cls))}")
+            fields = ", ".join(f.name for f in dataclasses.fields(cls))
+            raise ValueError(f"{str(d)[:40]!r}; expected an object with {fields}")
         names = [f.name for f in dataclasses.fields(cls)]
         if sorted(d) != sorted(names):
             odd = sorted(set(d) ^ set(names))[0]
@@ -408,7 +409,7 @@ class EventCalibration:
         return f"{self.detector} offsets {parts} (left/right) from {len(self.files)} trial(s)"
 
     def bias_words(self) -> str:
-        """The measured bias in plain words, e.g. ``heel strikes 7.7 ms early on the left (SD 9.3 ms, 13 events) ...``."""
+        """The measured bias in words: ``heel strikes 7.7 ms early on the left (SD 9.3 ms, 13 events) and ...``."""
 
         def one(kind: str, side: str) -> str:
             off = self.offsets[side]
@@ -645,7 +646,8 @@ class CalibratedEvents:
     def __post_init__(self):
         params = {f.name: getattr(self.detector, f.name) for f in dataclasses.fields(self.detector)}
         if self.detector.name != self.calibration.detector or params != dict(self.calibration.params):
-            raise ValueError(f"the calibration is of {self.calibration.spec}, not of {_spec_text(self.detector.name, params)}")
+            given = _spec_text(self.detector.name, params)
+            raise ValueError(f"the calibration is of {self.calibration.spec}, not of {given}")
 
     @property
     def name(self) -> str:
