@@ -401,3 +401,12 @@ def test_an_edited_calibration_in_a_model_file_is_refused(calibrated_model, tmp_
     with pytest.raises(GaitDataError, match="sides.left: heel_strike_s 5.0; expected at most 0.2 s") as info:
         ReferenceModel.load(path)
     assert "\n" not in str(info.value)
+
+
+def test_same_trials_same_calibration_bytes(trial, tmp_path):
+    _, path, _, _, _ = trial
+    outs = [tmp_path / "a.json", tmp_path / "b.json"]
+    for out in outs:
+        assert runner.invoke(app, ["calibrate-events", str(path), "-o", str(out)]).exit_code == 0
+    assert outs[0].read_bytes() == outs[1].read_bytes()
+    assert EventCalibration.from_dict(json.loads(outs[0].read_text())).to_dict() == json.loads(outs[0].read_text())
