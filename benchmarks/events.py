@@ -112,22 +112,30 @@ def real_trials(real: Path, tmp: Path) -> list[dict]:
     return trials
 
 
-def sim_trials(tmp: Path, seed: int, cycles: int) -> list[dict]:
+def sim_groups(severity: float) -> list[tuple[str, str, object]]:
+    """(group label, policy, pattern) of the simulated data: the three policies, then every pattern."""
+    from gaitcli.sim_patterns import PATTERNS, parse_pattern
+
+    groups = [(policy, policy, parse_pattern("healthy", 0.0)) for policy in POLICIES]
+    return groups + [(f"{name} {severity:g}", "linear", parse_pattern(name, severity)) for name in PATTERNS[1:]]
+
+
+def sim_trials(tmp: Path, seed: int, cycles: int, severity: float) -> list[dict]:
     from gaitcli.simulate import simulate_dataset
 
     trials = []
-    for policy in POLICIES:
-        paths = simulate_dataset(tmp / policy, subjects=["S6", "S7"], cadences=[93, 119, 140], n_cycles=cycles,
-                                 policy=policy, contacts=False, seed=seed)
+    for label, policy, pattern in sim_groups(severity):
+        paths = simulate_dataset(tmp / label.replace(" ", "_"), subjects=["S6", "S7"], cadences=[93, 119, 140],
+                                 n_cycles=cycles, policy=policy, contacts=False, seed=seed, pattern=pattern)
         for path in paths:
             rec = read_mvnx(path)
             truth = json.loads(Path(str(path).replace(".mvnx", ".truth.json")).read_text())
             legs = {side: leg_kinematics(rec, side) for side in SIDES}
             ref = {(side, kind): legs[side].time_s[np.asarray(truth[side][f"{kind}_frames"], dtype=int)]
                    for side in SIDES for kind, _ in KINDS}
-            trials.append({"name": path.name, "group": policy, "subject": truth["subject"], "legs": legs,
+            trials.append({"name": path.name, "group": label, "subject": truth["subject"], "legs": legs,
                            "reference": {"truth": ref}, "rate": rec.meta.frame_rate_hz})
-        log(f"simulated {policy}: {len(paths)} trials")
+        log(f"simulated {label}: {len(paths)} trials")
     return trials
 
 
@@ -272,13 +280,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--sim-seed", type=int, default=101)
     parser.add_argument("--sim-cycles", type=int, default=10)
     parser.add_argument("--max-lag-ms", type=float, default=150.0)
+    parser.add_argument("--sim-severity", type=float, default=0.5, help="severity of the simulated patterns")
     parser.add_argument("--no-sim", action="store_true", help="skip the simulated trials")
+    parser.add_argument("--no-real", action="store_true", help="skip the real C3D trials")
     args = parser.parse_args(argv)
     lag = args.max_lag_ms / 1000.0
     dets = detectors()
     out = []
     with tempfile.TemporaryDirectory() as tmp:
-        trials = real_trials(args.real, Path(tmp))
+        trials = [] if args.no_real else real_trials(args.real, Path(tmp))
         treadmill = [t for t in trials if t["group"] == "treadmill"]
         children = [t for t in trials if t["group"] == "children"]
         log(f"real trials: {len(treadmill)} treadmill, {len(children)} children")
@@ -302,12 +312,29 @@ def main(argv: list[str] | None = None) -> int:
         physics = [("treadmill SI02 (file events)", treadmill, "file"),
                    ("children (file events)", children, "file")]
         if not args.no_sim:
-            sims = sim_trials(Path(tmp) / "sim", args.sim_seed, args.sim_cycles)
-            physics += [(f"simulated {p} (truth)", [t for t in sims if t["group"] == p], "truth") for p in POLICIES]
-            for policy in POLICIES:
-                group = [t for t in sims if t["group"] == policy]
-                out += [f"#### Simulated MVNX without footContacts, policy {policy} (seed {args.sim_seed}, "
+            sims = sim_trials(Path(tmp) / "sim", args.sim_seed, args.sim_cycles, args.sim_severity)
+            labels = [label for label, _, _ in sim_groups(args.sim_severity)]
+            physics += [(f"simulated {g} (truth)", [t for t in sims if t["group"] == g], "truth") for g in labels]
+            for label in labels:
+                group = [t for t in sims if t["group"] == label]
+                what = f"policy {label}" if label in POLICIES else f"pattern {label} (linear policy)"
+                out += [f"#### Simulated MVNX without footContacts, {what} (seed {args.sim_seed}, "
                         f"{len(group)} trials, 120 Hz)", "", *accuracy_table(group, "truth", 0.4, dets), ""]
+            out += ["#### Simulated initial contacts within 2 frames of the truth (both sides, % of contacts)", "",
+                    "| data | " + " | ".join(dets) + " |", "|---|" + "---|" * len(dets)]
+            for label in labels:
+                group = [t for t in sims if t["group"] == label]
+                cells = []
+                for det in dets.values():
+                    hits = total = 0
+                    for side in SIDES:
+                        errs, n, period = errors_of(group, det, "truth", side, "heel_strike", 0.4)
+                        ok = errs[np.isfinite(errs)]
+                        hits += int(np.sum(np.abs(ok) <= 2 * period + 1e-6)) if period else 0
+                        total += n
+                    cells.append(f"{100.0 * hits / total:.0f}" if total else "-")
+                out.append(f"| {label} | " + " | ".join(cells) + " |")
+            out.append("")
         out += ["#### Foot kinematics around contact (why the detectors work or fail)", "",
                 "| data | stance foot speed / walking speed, median | 90th percentile | in the 100 ms before the heel "
                 "strike, median | foot most forward, ms before the heel strike (median) |", "|---|---|---|---|---|"]
