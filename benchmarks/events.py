@@ -10,11 +10,15 @@ Data
   ``biomechzoo_children/*/*.c3d.gz`` (unpacked to a temporary folder).  The detectors see kinematics
   only: :func:`gaitcli.io.c3d.read_c3d` -> :func:`gaitcli.kinematics.leg_kinematics`; the reference
   events are read independently here: the ``EVENT`` section with ezc3d (times = 60 * minutes +
-  seconds), and the force-plate events of ``read_c3d`` (``Recording.events["forceplate"]``).
+  seconds), and the force-plate events of :meth:`gaitcli.events.ForcePlateEvents.recording_events`
+  (20 N, on the plates' 1 kHz time axis).
 * Simulated MVNX without ``footContacts`` (as ``gait simulate DIR --no-contacts --subjects S6,S7
-  --cadences 93,119,140 --cycles N --policy P --seed S``) for each policy (linear = healthy,
-  limit-cycle, sinusoid = abnormal); truth = ``heel_strike_frames`` / ``toe_off_frames`` of the
-  ``.truth.json`` beside each trial.  The seed (default 101) is not one the detectors were looked at on.
+  --cadences 93,119,140 --cycles N --policy P --seed S [--pattern NAME --severity X]``) for each policy
+  (linear = healthy, limit-cycle, sinusoid = abnormal) and every pattern of :mod:`gaitcli.sim_patterns`
+  (linear policy, ``--sim-severity``, default 0.5); truth = ``heel_strike_frames`` / ``toe_off_frames``
+  of the ``.truth.json`` beside each trial.  The seed (default 101) is not one the detectors were looked
+  at on.  A last table (:func:`swing_table`) shows, from the walker's own truth, why its contacts are
+  hard to find.
 
 Metrics (per data set, reference, detector, side, event kind): each reference event is matched with
 the nearest detected event within ``--max-lag-ms``; error = detected minus reference (negative =
@@ -106,7 +110,7 @@ def real_trials(real: Path, tmp: Path) -> list[dict]:
         except GaitError as exc:
             log(f"skip {path.name}: {exc.one_line()}")
             continue
-        reference = {"file": ezc3d_file_events(path), "forceplate": (rec.events or {}).get("forceplate", {})}
+        reference = {"file": ezc3d_file_events(path), "forceplate": DETECTORS["forceplate"]().recording_events(rec)}
         trials.append({"name": path.name, "group": group, "subject": subject, "condition": condition, "legs": legs,
                        "reference": {k: v for k, v in reference.items() if v}, "rate": rec.meta.frame_rate_hz})
     return trials
@@ -137,6 +141,61 @@ def sim_trials(tmp: Path, seed: int, cycles: int, severity: float) -> list[dict]
                            "reference": {"truth": ref}, "rate": rec.meta.frame_rate_hz})
         log(f"simulated {label}: {len(paths)} trials")
     return trials
+
+
+def swing_table(seed: int, cycles: int, severity: float) -> list[str]:
+    """Why the simulated contacts are hard: the walker's terminal swing and leg alternation, from its own truth.
+
+    Per group (the trials of :func:`sim_trials`, simulated again in memory), over the Table II cycles of both
+    legs (phase-1 start to phase-1 start, the truth's heel strikes): where in the cycle the ankle is furthest
+    forward of the hip (after the phase-3 start), how long before the contact that is, how fast the knee
+    extends (60 -> 10 deg), how much the hip extends between that point and the contact, the ankle's height
+    above the walker's ground ``r2^0`` at that point and its lowest height during the knee extension before
+    it (a floor the foot reached at its most forward point would be crossed there first), and where the
+    right leg's contact falls in the left's cycle (50 % in walking).  Median (min-max).
+    """
+    from gaitcli.simulate import foot_position, simulate_trial
+
+    lines = ["| data | ankle most forward, % of cycle | most forward -> contact (ms) | knee extension 60 -> 10 deg "
+             "(ms) | hip extension after most forward (deg) | ankle above ground at most forward (cm) | lowest "
+             "ankle during the knee extension before it (cm) | right contact, % of the left cycle |",
+             "|---|---|---|---|---|---|---|---|"]
+    for label, policy, pattern in sim_groups(severity):
+        vals: dict[str, list] = {k: [] for k in ("pos", "lead", "ext", "hip", "top", "dip", "alt")}
+        for subject in ("S6", "S7"):
+            for cadence in (93, 119, 140):
+                trial = simulate_trial(subject, cadence, n_cycles=cycles, policy=policy, seed=seed, pattern=pattern)
+                links = (trial.subject.upper_leg_m, trial.subject.lower_leg_m)
+                for s in (trial.left, trial.right):
+                    r, ground, p3 = foot_position(s.x, *links), s.ground_height_m, s.phase3_frames
+                    for a, b in zip(s.heel_strike_frames[:-1], s.heel_strike_frames[1:]):
+                        start = p3[(p3 > a) & (p3 < b)]
+                        if not start.size:
+                            continue
+                        f3 = int(start[0])
+                        top = f3 + int(np.argmax(r[f3:b + 1, 0]))
+                        knee = s.knee_flexion_deg[f3:b + 1]
+                        below60, below10 = np.flatnonzero(knee < 60), np.flatnonzero(knee < 10)
+                        if below60.size and below10.size:
+                            vals["ext"].append(1000.0 * (below10[0] - below60[0]) / trial.rate_hz)
+                        vals["pos"].append(100.0 * (top - a) / (b - a))
+                        vals["lead"].append(1000.0 * (b - top) / trial.rate_hz)
+                        vals["hip"].append(s.hip_flexion_deg[top] - s.hip_flexion_deg[b])
+                        vals["top"].append(100.0 * (r[top, 1] - ground))
+                        vals["dip"].append(100.0 * (r[f3:top + 1, 1].min() - ground))
+                lh, rh = trial.left.heel_strike_frames, trial.right.heel_strike_frames
+                for a, b in zip(lh[:-1], lh[1:]):
+                    inside = rh[(rh >= a) & (rh < b)]
+                    if inside.size:
+                        vals["alt"].append(100.0 * (inside[0] - a) / (b - a))
+
+        def cell(key: str, fmt: str = ".0f") -> str:
+            v = vals[key]
+            return f"{np.median(v):{fmt}} ({np.min(v):{fmt}}-{np.max(v):{fmt}})" if v else "-"
+
+        lines.append(f"| {label} | {cell('pos')} | {cell('lead')} | {cell('ext')} | {cell('hip')} | {cell('top', '.1f')} "
+                     f"| {cell('dip', '.1f')} | {cell('alt')} |")
+    return lines
 
 
 def detectors() -> dict[str, object]:
@@ -343,6 +402,9 @@ def main(argv: list[str] | None = None) -> int:
                 med, p90, pre, lead = foot_physics(group, source)
                 out.append(f"| {label} | {med:.2f} | {p90:.2f} | {pre:.2f} | {-lead:.0f} |")
         out.append("")
+        if not args.no_sim:
+            out += [f"#### Simulated swing and leg alternation (seed {args.sim_seed}; both legs, Table II cycles)", "",
+                    *swing_table(args.sim_seed, args.sim_cycles, args.sim_severity), ""]
     print("\n".join(out))
     return 0
 

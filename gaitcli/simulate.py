@@ -88,9 +88,16 @@ policy and is written to the ground truth):
 
 Both legs: the right leg is an independent simulation of the same subject and
 cadence with its own random stream, shifted by half a nominal cycle: its
-simulation starts with a heel strike at ``t = -T/2`` (``T = 120 / cadence``), so
-the recording starts at its mid-cycle.  Frame ``t`` of the recording is frame
-``t + round(T/2 * rate)`` of the right leg's simulation.
+simulation starts with a heel strike at ``t = -T/2`` (``T = 120 / cadence``).
+Frame ``t`` of the recording is frame ``t + round(T/2 * rate)`` of the right leg's
+simulation.  The legs are not coupled: their warm-up transients and per-cycle
+variation differ, so in a recording the right leg's heel strikes fall anywhere
+in the left's cycle (seed 101, S6/S7, 93-140 spm: median 15-25 %, range 0-99 %
+of the left cycle; walking alternates at 50 %), see docs/validation.md, "Event
+detection".  Known limits for event detection there too: in phase 3 the knee
+extends within about 60 ms, the ankle is furthest forward at about 72 % of the
+cycle, and the foot then hovers 0.6-5 cm above ``r2^0`` for 120-380 ms before
+the heel strike; the pelvis moves at a constant speed, so the stance foot slides.
 
 Foot contacts (written to MVNX, see :func:`trial_contacts`): heel contact from
 the heel strike frame (start of phase 1) to the last frame of phase 1 (heel
