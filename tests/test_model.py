@@ -15,7 +15,7 @@ from gaitcli.kinematics import leg_kinematics
 from gaitcli.learning import Step1Options
 from gaitcli.model import ReferenceModel
 from gaitcli.samples import collect_samples
-from gaitcli.simulate import simulate_dataset
+from gaitcli.simulate import TABLE_II_A, simulate_dataset
 from gaitcli.io.mvnx import read_mvnx
 
 FAST = Step1Options(n_rbf=(10, 20), cv_folds=2, max_nfev=60)
@@ -51,7 +51,9 @@ def test_fit_learns_every_subset_and_calibrates(model, cohort):
     # each leave-one-subject-out APD, recomputed here: |N_-i (u - pi_-i(x))|^2 over the subject's samples, with
     # the policy re-solved without it and the cohort constraint from the other subjects' task directions
     for i, row in enumerate(model.loso_):
-        own = cohort.select(cohort.subject == cohort.subjects.index(row["subject"]))
+        # on the interior samples (the derivative window inside one phase), as scoring
+        own = cohort.select(cohort.subject == cohort.subjects.index(row["subject"])).interior_samples()
+        assert 0.6 < own.n / np.sum(cohort.subject == cohort.subjects.index(row["subject"])) < 0.95
         pi_minus = model.policy_.without(i)
         sq = []
         for k in (1, 2, 3):
@@ -64,9 +66,11 @@ def test_fit_learns_every_subset_and_calibrates(model, cohort):
             sq.append(np.einsum("nd,nd->n", d, d))
         assert row["apd"] == pytest.approx(np.concatenate(sq).mean() / model.sigma2_ref_, rel=1e-9)
         assert row["apd_phase"] == pytest.approx([s.mean() / model.sigma2_ref_ for s in sq], rel=1e-9)
-    # the cohort constraint of each phase is the mean of all task directions
+    # the cohort constraint of each phase: the simulator's Table II row (ground truth) to 0.5 deg, because
+    # the task directions come from interior samples only (with every sample: 116 / 107.5 deg in phases 1 / 2)
+    truth = np.mod(np.rad2deg(np.arctan2(TABLE_II_A[:, 1], TABLE_II_A[:, 0])), 180.0)
     for k, c in model.constraint_.items():
-        assert c.n == 3 and 0 <= c.theta_deg < 180 and c.sd_deg < 30
+        assert c.n == 3 and abs(c.theta_deg - truth[k - 1]) < 0.5 and c.sd_deg < 0.5
     # sigma^2_ref is the total (population) variance of pi_ref over the training states
     P = model.predict(cohort.X)
     assert model.sigma2_ref_ == pytest.approx(np.sum((P - P.mean(0)) ** 2) / P.shape[0], rel=1e-9)
