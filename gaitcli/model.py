@@ -284,10 +284,12 @@ class ReferenceModel:
             "sd": np.sqrt(m2 / (n_cycles - 1)) if n_cycles > 1 else np.zeros_like(mean),
             "phase_start_pct": start_pct,
         }
+        rates = {r.rate_hz for r in step1}
         self.cohort_ = {
             "subjects": [r.subject for r in step1],
             "n_cycles": n_cycles,
             "n_samples": n_samples,
+            "rate_hz": rates.pop() if len(rates) == 1 else None,
         }
         self.files_ = list(files or [])
         self.n_phases_ = int(max(phases))
@@ -304,11 +306,14 @@ class ReferenceModel:
         the policy and the constraint it is scored with.  The limit is the
         prediction limit of those values at false-alarm rate ``alpha``
         (:func:`gaitcli.calibration.prediction_limit`), its ``n`` the number of
-        training subjects.  Cycle durations are compared in frames: the
-        recording must have the training frame rate.
+        training subjects.  Cycle durations are compared in frames at the
+        training frame rate (``cohort_["rate_hz"]``; a recording at another
+        rate is converted when both rates are known).
         """
         self.check_is_fitted()
         _, counts = np.unique(samples.cycle, return_counts=True)
+        if self.cohort_.get("rate_hz") and samples.rate_hz:
+            counts = counts * (self.cohort_["rate_hz"] / samples.rate_hz)
         weights = {k: float(np.mean(samples.phase == k)) for k in sorted(int(k) for k in np.unique(samples.phase))}
         values, _ = matched_reference(self.loso_cycles_, counts, weights, self.sigma2_ref_)
         ok = np.isfinite(values) & (values > 0)
@@ -574,6 +579,7 @@ def validate_state(meta: dict, arrays: dict[str, np.ndarray]) -> None:
                               "sum >= 0) for every leave-one-subject-out group")
     for key in ("cohort", "files", "notes"):
         _get(meta, key)
+    _number(meta, "cohort.rate_hz", positive=True, high=1e5, nullable=True)
 
 
 class Partition(Protocol):
@@ -648,6 +654,7 @@ class _Step1Result:
     start_count: np.ndarray
     constraint_rows: dict = field(default_factory=dict)
     identifiable: dict = field(default_factory=dict)
+    rate_hz: float | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -713,6 +720,7 @@ class Step1Task:
             start_count=np.sum(~np.isnan(starts), axis=0),
             constraint_rows=rows,
             identifiable=identifiable,
+            rate_hz=samples.rate_hz,
         )
 
 

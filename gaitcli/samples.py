@@ -40,6 +40,8 @@ class Samples:
         Savitzky-Golay window blends the two phases' velocities (on simulated
         gait this turned the task directions of phases 1 / 2 by 11 / 7 deg).
         None: not known (every sample counts as interior).
+    rate_hz : float or None
+        Frame rate of the recordings, when they share one.
     """
 
     X: np.ndarray
@@ -50,6 +52,7 @@ class Samples:
     cycle: np.ndarray
     subjects: tuple[str, ...]
     interior: np.ndarray | None = None
+    rate_hz: float | None = None
 
     @property
     def n(self) -> int:
@@ -58,7 +61,8 @@ class Samples:
     def select(self, mask: np.ndarray) -> "Samples":
         """The samples where ``mask`` is true."""
         return Samples(self.X[mask], self.U[mask], self.subject[mask], self.side[mask], self.phase[mask],
-                       self.cycle[mask], self.subjects, None if self.interior is None else self.interior[mask])
+                       self.cycle[mask], self.subjects, None if self.interior is None else self.interior[mask],
+                       self.rate_hz)
 
     def interior_mask(self) -> np.ndarray:
         """:attr:`interior`, all True when unknown."""
@@ -126,6 +130,7 @@ def collect_samples(legs: list[LegCycles]) -> Samples:
         np.concatenate(parts["cycle"]),
         subjects,
         np.concatenate(parts["interior"]),
+        rates.pop() if len(rates := {float(lc.leg.rate_hz) for lc in legs if lc.phased}) == 1 else None,
     )
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import zipfile
 
@@ -13,6 +14,7 @@ from gaitcli.pipeline import Pipeline
 from gaitcli.dataset import InputFile
 from gaitcli.kinematics import leg_kinematics
 from gaitcli.learning import Step1Options
+from gaitcli import model as model_module
 from gaitcli.model import ReferenceModel
 from gaitcli.samples import collect_samples
 from gaitcli.simulate import TABLE_II_A, simulate_dataset
@@ -77,7 +79,7 @@ def test_fit_learns_every_subset_and_calibrates(model, cohort):
     assert model.curves_["mean"].shape == (101, 2)
 
 
-def test_save_load_roundtrip_and_byte_identical(model, cohort, tmp_path):
+def test_save_load_roundtrip_and_byte_identical(model, cohort, tmp_path, monkeypatch):
     a, b = tmp_path / "a.gaitref", tmp_path / "b.gaitref"
     model.save(a)
     ReferenceModel(step1=FAST, n_rbf_step2=20, side="left").fit(cohort).save(b)
@@ -92,6 +94,19 @@ def test_save_load_roundtrip_and_byte_identical(model, cohort, tmp_path):
     np.testing.assert_array_equal(loaded.loso_cycles_.to_array(), model.loso_cycles_.to_array())
     half = cohort.select(cohort.subject == 0)
     assert loaded.healthy_limit(half).threshold == model.healthy_limit(half).threshold
+    # the same cycles recorded at 60 Hz: durations compared at the training rate, so the same limit
+    assert model.cohort_["rate_hz"] == 120.0 and half.rate_hz == 120.0
+    every_other = half.select(np.arange(half.n) % 2 == 0)
+    at_60 = dataclasses.replace(every_other, rate_hz=60.0)
+    seen = []
+    real = model_module.matched_reference
+    monkeypatch.setattr(model_module, "matched_reference", lambda table, durations, *a: seen.append(durations)
+                        or real(table, durations, *a))
+    model.healthy_limit(at_60)
+    model.healthy_limit(dataclasses.replace(every_other, rate_hz=None))
+    frames = np.unique(every_other.cycle, return_counts=True)[1]
+    np.testing.assert_array_equal(seen[0], 2.0 * frames)  # 60 Hz frames in 120 Hz frames
+    np.testing.assert_array_equal(seen[1], frames)  # rate unknown: taken as the training rate
     with zipfile.ZipFile(a) as zf:
         assert not any(n.endswith(".pkl") for n in zf.namelist())
         meta = json.loads(zf.read("meta.json"))

@@ -6,7 +6,9 @@ Layout::
      "model": {path, sha256, version, phases, phase_names, side, events, cohort, threshold,
                healthy: {overall, phases: [{phase, name, low, high, typical, values}]}, training_files},
      "subjects": [{subject, side, trend, assessments: [{group, headline, apd, apd_ci, z, label, threshold,
-                   baselines, n_cycles, n_samples, phases: [{phase, name, apd, z, healthy_low, healthy_high}],
+                   false_alarm_rate, false_alarm_interval, limit_subjects, baselines, n_cycles, n_samples,
+                   phases: [{phase, name, apd, z, healthy_low, healthy_high, constraint_deg,
+                             constraint_ci_deg, identifiable}],
                    spatiotemporal: {parameters: [...], symmetry: {...}, cycles: {...}},
                    curves: {mean, sd, phase_start_pct}, files: [{path, sha256}], version, notes}]}]}
 
@@ -50,11 +52,16 @@ def _assessment(a: Assessment) -> dict:
         "z": _f(a.score.z),
         "label": a.score.label,
         "threshold": a.score.threshold,
+        "false_alarm_rate": a.score.false_alarm_rate,
+        "false_alarm_interval": list(a.score.false_alarm_interval),
+        "limit_subjects": a.score.limit_subjects,
         "baselines": dict(a.score.baselines),
         "n_cycles": a.score.n_cycles,
         "n_samples": a.score.n_samples,
         "phases": [{"phase": p.phase, "name": p.name, "apd": p.apd, "z": _f(p.z), "healthy_low": _f(p.band.low),
-                    "healthy_high": _f(p.band.high)} for p in a.phases],
+                    "healthy_high": _f(p.band.high), "constraint_deg": a.score.constraint_theta_deg[i],
+                    "constraint_ci_deg": a.score.constraint_ci_deg[i], "identifiable": a.score.identifiable[i]}
+                   for i, p in enumerate(a.phases)],
         "spatiotemporal": {
             "parameters": [{"name": p.name, "unit": p.unit, "side": a.score.side, "mean": _f(p.mean), "sd": _f(p.sd),
                             "n": p.n, "other_side": g.other_side, "other_mean": _f(p.other_mean),

@@ -101,7 +101,7 @@ def join_samples(parts: list[Samples], subject: str) -> Samples:
         np.concatenate([p.X for p in parts]), np.concatenate([p.U for p in parts]),
         np.concatenate([np.zeros(p.n, int) for p in parts]), np.concatenate([p.side for p in parts]),
         np.concatenate([p.phase for p in parts]), np.concatenate([np.full(p.n, i) for i, p in enumerate(parts)]),
-        (subject,), np.concatenate([p.interior_mask() for p in parts]),
+        (subject,), np.concatenate([p.interior_mask() for p in parts]), parts[0].rate_hz if parts else None,
     )
 
 
