@@ -258,13 +258,14 @@ class ReferenceModel:
         identifiable = {key: r.identifiable[key] for r in step1 for key in r.identifiable}
         self.loso_ = [_loso_row(self.loso_cycles_, i, g, self.sigma2_ref_, {k: rows[(*g, k)] for k in phases})
                       | {"identifiable": [identifiable[(*g, k)] for k in phases]} for i, g in enumerate(cal_groups)]
-        for k in phases:
-            if not any(identifiable[key] for key in identifiable if key[2] == k):
-                note = (f"phase {k}: no training recording spans several walking speeds, so the cohort "
-                        "constraint of the phase rests on the step-to-step variation of one speed; record the "
-                        "healthy subjects at two or more clearly different speeds")
-                self.notes_.append(note)
-                warn(note)
+        weak = [k for k in phases if not any(identifiable[key] for key in identifiable if key[2] == k)]
+        if weak:
+            note = (f"phase{'s' if len(weak) > 1 else ''} {', '.join(map(str, weak))}: no training recording "
+                    "identifies the constraint on its own (several walking speeds and a narrow interval), so the "
+                    "cohort constraint rests on the step-to-step variation of one speed; record the healthy "
+                    "subjects at two or more clearly different speeds")
+            self.notes_.append(note)
+            warn(note)
         self.calibration_ = prediction_limit([r["apd"] for r in self.loso_], alpha=self.alpha,
                                              n=len({r["subject"] for r in self.loso_}))
         if not self.calibration_.sd_log > 0:
