@@ -189,7 +189,7 @@ def concat(parts: list[Samples]) -> Samples:
     return Samples(np.concatenate([p.X for p in parts]), np.concatenate([p.U for p in parts]),
                    np.zeros(sum(p.n for p in parts), int), np.concatenate([p.side for p in parts]),
                    np.concatenate([p.phase for p in parts]), np.concatenate(cyc), (parts[0].subjects[0],),
-                   np.concatenate([p.interior_mask() for p in parts]))
+                   np.concatenate([p.interior_mask() for p in parts]), parts[0].rate_hz)
 
 
 # ----------------------------------------------------------------------------- methods
@@ -227,7 +227,8 @@ def auc(neg, pos) -> float:
 
 
 # ----------------------------------------------------------------------------- one reference
-def run_reference(ref_policy: str, seed: int, quick: bool, patterns_fn: Callable = clinical_patterns) -> dict:
+def run_reference(ref_policy: str, seed: int, quick: bool, smoothing_s: float = 0.1, with_paper: bool = True,
+                  patterns_fn: Callable = clinical_patterns) -> dict:
     cfg = config(quick)
     t0 = time.perf_counter()
     healthy = make_policy(ref_policy)
@@ -253,10 +254,10 @@ def run_reference(ref_policy: str, seed: int, quick: bool, patterns_fn: Callable
                         np.concatenate([np.full(p.n, i) for i, p in enumerate(parts)]),
                         np.concatenate([p.side for p in parts]), np.concatenate([p.phase for p in parts]),
                         np.concatenate([p.cycle + 100000 * i for i, p in enumerate(parts)]), tuple(names),
-                        np.concatenate([p.interior_mask() for p in parts]))
+                        np.concatenate([p.interior_mask() for p in parts]), parts[0].rate_hz)
         log(f"reference simulated ({S_ref.n_cycles()} cycles)")
-        model = ReferenceModel(step1=Step1Options(**cfg["step1"]), side="left").fit(S_ref)
-        n_rbf, paper_thr = paper_calibration(model, S_ref)
+        model = ReferenceModel(step1=Step1Options(**cfg["step1"]), side="left", smoothing_s=smoothing_s).fit(S_ref)
+        n_rbf, paper_thr = paper_calibration(model, S_ref) if with_paper else ({}, float("nan"))
         log(f"trained; cohort constraints (deg) {[round(c.theta_deg, 1) for c in model.constraint_.values()]}")
         # held-out cohort: trial 1 and trial 2 per subject; left/right policy per pattern
         sims = []
@@ -304,7 +305,7 @@ def run_reference(ref_policy: str, seed: int, quick: bool, patterns_fn: Callable
                 row.update(valid_apd=r.apd, valid_thr=r.threshold, valid_label=r.label,
                            ci=list(r.constraint_ci_deg), ident=list(r.identifiable),
                            linear=r.baselines["linear"], rbf=r.baselines["rbf"], fa_interval=list(r.false_alarm_interval))
-                row["paper_apd"], row["paper_thr"] = paper(model, S, n_rbf), paper_thr
+                row["paper_apd"], row["paper_thr"] = (paper(model, S, n_rbf) if with_paper else float("nan")), paper_thr
                 rows.append(row)
         log("scored")
     return dict(ref=ref_policy, seed=seed, quick=quick, rows=rows, wall_s=time.perf_counter() - t0,
@@ -324,7 +325,8 @@ def summarise(res: dict) -> list[dict]:
     for case in ("a", "b"):
         rows = [r for r in res["rows"] if r["case"] == case]
         ok = [r for r in rows if not r.get("missing")]
-        for method in ("paper", "valid"):
+        methods = ("valid",) if all(np.isnan(r.get("paper_apd", np.nan)) for r in ok) else ("paper", "valid")
+        for method in methods:
             na = [r for r in ok if r.get("valid_label") == "not assessable"]
             scored = [r for r in ok if r not in na]
             h = [r for r in scored if not r["pathological"]]
@@ -388,8 +390,10 @@ def main(argv=None) -> list[dict]:
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--refs", default="linear,limit-cycle")
     ap.add_argument("--out", default=None, help="write the rows and the summary as JSON here")
+    ap.add_argument("--smoothing-s", type=float, default=0.1, help="the model's APD moving average (s)")
+    ap.add_argument("--no-paper", action="store_true", help="skip the paper's Algorithm 2 (the 'before' rows)")
     args = ap.parse_args(argv)
-    tasks = [(r, args.seed, args.quick) for r in args.refs.split(",")]
+    tasks = [(r, args.seed, args.quick, args.smoothing_s, not args.no_paper) for r in args.refs.split(",")]
     t0 = time.perf_counter()
     if args.jobs > 1 and len(tasks) > 1:
         with mp.get_context("fork").Pool(min(args.jobs, len(tasks))) as pool:

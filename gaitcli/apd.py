@@ -163,7 +163,29 @@ def approximate_policy_difference(fits: list[PhaseFit], policy: Policy, sigma2_r
     return _summarise(parts, sigma2_ref)
 
 
-def projected_difference(X: np.ndarray, U: np.ndarray, policy: Policy, N: np.ndarray) -> np.ndarray:
+def smooth_runs(D: np.ndarray, cycles: np.ndarray, window: int) -> np.ndarray:
+    """Centred moving average of ``D`` over ``window`` samples within each run of one cycle id.
+
+    The runs are the samples of one cycle (one phase of it, in time order); at
+    a run's ends the window shrinks to the samples it has, so nothing is
+    averaged across cycles.  ``window <= 1`` returns ``D`` unchanged.
+    """
+    if window <= 1 or D.shape[0] == 0:
+        return D
+    out = np.empty_like(D)
+    before, after = (int(window) - 1) // 2, int(window) // 2
+    cuts = np.flatnonzero(np.diff(cycles) != 0) + 1
+    for lo, hi in zip(np.r_[0, cuts], np.r_[cuts, D.shape[0]]):
+        n = hi - lo
+        i = np.arange(n)
+        start, stop = np.maximum(i - before, 0), np.minimum(i + after + 1, n)
+        cs = np.concatenate([np.zeros((1, D.shape[1])), np.cumsum(D[lo:hi], axis=0)])
+        out[lo:hi] = (cs[stop] - cs[start]) / (stop - start)[:, None]
+    return out
+
+
+def projected_difference(X: np.ndarray, U: np.ndarray, policy: Policy, N: np.ndarray,
+                         cycles: np.ndarray | None = None, window: int = 1) -> np.ndarray:
     """Per-sample ``|N (u_n - pi_ref(x_n))|^2``: the Eq. (11) term with ``v = N u``.
 
     With the constraint known, the nullspace component is exactly ``N u``
@@ -172,6 +194,16 @@ def projected_difference(X: np.ndarray, U: np.ndarray, policy: Policy, N: np.nda
     subject's constraint is ``N``'s; where it differs, part of the task is
     seen as a policy difference (the price of borrowing the cohort's constraint).
 
+    The difference ``N (u - pi_ref(x))`` may be averaged over ``window``
+    samples of each cycle before it is squared (:func:`smooth_runs`): the
+    Savitzky-Golay derivative of noisy angles adds white-ish noise to ``u``
+    whose square would otherwise add a floor to every APD (0.5 deg angle noise
+    on simulated gait: about 0.09 in units of ``sigma^2_ref``, against 0.004
+    without noise), while a policy difference varies over the tenths of a
+    second of a phase.  Step 1's regression on RBFs smooths the paper's
+    ``u_ns`` the same way; averaging within a cycle keeps every cycle's term
+    its own (:mod:`gaitcli.calibration` matches training cycles one by one).
+
     Parameters
     ----------
     X, U : ndarray (n, 2)
@@ -179,8 +211,14 @@ def projected_difference(X: np.ndarray, U: np.ndarray, policy: Policy, N: np.nda
         ``pi_ref``.
     N : ndarray (2, 2)
         Nullspace projector of the phase (:attr:`CohortConstraint.N`).
+    cycles : ndarray of int (n,), optional
+        Cycle id of each sample (needed when ``window > 1``).
+    window : int, default=1
+        Samples of the moving average (1: none).
     """
     D = (U - policy(X)) @ N.T
+    if window > 1:
+        D = smooth_runs(D, cycles, window)
     return np.einsum("nd,nd->n", D, D)
 
 
@@ -191,7 +229,7 @@ def _by_phase(samples: Samples):
 
 
 def cohort_policy_difference(samples: Samples, policy: Policy, constraints: dict[int, CohortConstraint],
-                             sigma2_ref: float) -> APD:
+                             sigma2_ref: float, window: int = 1) -> APD:
     """Eq. (11) with the cohort's constraint per phase: ``1/(N sigma^2_ref) sum_k sum_n |N_k (u_kn - pi_ref(x_kn))|^2``.
 
     Parameters
@@ -203,16 +241,21 @@ def cohort_policy_difference(samples: Samples, policy: Policy, constraints: dict
     constraints : dict of int to CohortConstraint
         The cohort constraint of every phase present in ``samples``.
     sigma2_ref : float
+    window : int, default=1
+        Samples of the moving average of the difference (:func:`projected_difference`).
     """
-    return _summarise([(k, projected_difference(X, U, policy, constraints[k].N), c)
+    return _summarise([(k, projected_difference(X, U, policy, constraints[k].N, c, window), c)
                        for k, X, U, c in _by_phase(samples)], sigma2_ref)
 
 
-def template_difference(samples: Samples, template: Policy, sigma2_ref: float) -> APD:
-    """Eq. (3) baseline difference ``1/(N sigma^2_ref) sum_n |u_n - f(x_n)|^2`` on the same samples."""
+def template_difference(samples: Samples, template: Policy, sigma2_ref: float, window: int = 1) -> APD:
+    """Eq. (3) baseline difference ``1/(N sigma^2_ref) sum_n |u_n - f(x_n)|^2`` on the same samples.
+
+    ``window``: the same moving average of ``u_n - f(x_n)`` as the APD's (:func:`smooth_runs`).
+    """
     parts = []
     for k, X, U, c in _by_phase(samples):
-        diff = U - template(X)
+        diff = smooth_runs(U - template(X), c, window)
         parts.append((k, np.einsum("nd,nd->n", diff, diff), c))
     return _summarise(parts, sigma2_ref)
 

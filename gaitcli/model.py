@@ -66,6 +66,9 @@ class ReferenceModel:
     alpha : float, default=0.05
         False-alarm rate of the healthy limit (a prediction limit on log APD,
         :func:`gaitcli.calibration.prediction_limit`).
+    smoothing_s : float, default=0.1
+        Length of the moving average of the APD's per-sample difference within
+        each cycle (:func:`gaitcli.apd.projected_difference`), seconds.
     seed : int, default=0
     side : {"left", "right", "both"}, default="left"
         Which leg(s) the reference is trained on (and can score).
@@ -128,6 +131,7 @@ class ReferenceModel:
         n_rbf_step2: int = 50,
         rel_reg: float = 1e-6,
         alpha: float = ALPHA,
+        smoothing_s: float = 0.1,
         seed: int = 0,
         side: str = "left",
         pipeline: Pipeline = Pipeline(),
@@ -138,6 +142,7 @@ class ReferenceModel:
         self.n_rbf_step2 = n_rbf_step2
         self.rel_reg = rel_reg
         self.alpha = alpha
+        self.smoothing_s = smoothing_s
         self.seed = seed
         self.side = side
         self.pipeline = pipeline
@@ -241,7 +246,7 @@ class ReferenceModel:
         # leave-one-subject-out: each (subject, side) scored as a new subject would be, per cycle, against
         # Step 2 re-solved without its share and the cohort constraint without its task direction
         index = {g: i for i, g in enumerate(groups)}
-        tasks = [CalibrationTask(p, r.groups, self.policy_.predictor(),
+        tasks = [CalibrationTask(p, r.groups, self.policy_.predictor(), self.smoothing_frames(r.rate_hz),
                                  [self.policy_.without(index[g]) for g in r.groups],
                                  [{k: cohort_constraint(np.array([a for key, a in sorted(rows.items())
                                                                   if key[2] == k and key[:2] != g]), k).N
@@ -296,6 +301,10 @@ class ReferenceModel:
         self.n_phases_ = int(max(phases))
         self.meta_ = self.to_state()[0]
         return self
+
+    def smoothing_frames(self, rate_hz: float | None) -> int:
+        """Samples of the APD's moving average at a frame rate (1 when the rate is unknown)."""
+        return max(1, int(round(self.smoothing_s * rate_hz))) if rate_hz else 1
 
     def healthy_limit(self, samples: Samples) -> PredictionLimit:
         """The healthy limit of the APD for a recording like ``samples`` (one subject and side).
@@ -375,6 +384,7 @@ class ReferenceModel:
                 "n_rbf_step2": self.n_rbf_step2,
                 "rel_reg": self.rel_reg,
                 "alpha": self.alpha,
+                "smoothing_s": self.smoothing_s,
                 "seed": self.seed,
                 "side": self.side,
                 "pipeline": self.pipeline.to_dict(),
@@ -432,6 +442,7 @@ class ReferenceModel:
         p = meta["params"]
         step1 = Step1Options(**(p["step1"] | {"n_rbf": tuple(p["step1"]["n_rbf"])}))
         model = cls(step1=step1, n_rbf_step2=p["n_rbf_step2"], rel_reg=p["rel_reg"], alpha=p["alpha"],
+                    smoothing_s=p["smoothing_s"],
                     seed=p["seed"], side=p["side"], pipeline=Pipeline.from_dict(p["pipeline"]))
         model.policy_ = NullspacePolicy.from_state(meta["policy"], _prefixed(arrays, "pi_"))
         model.linear_ = LinearTemplate.from_state(meta["linear"], _prefixed(arrays, "linear_"))
@@ -527,6 +538,7 @@ def validate_state(meta: dict, arrays: dict[str, np.ndarray]) -> None:
     _number(meta, "params.pipeline.bounds.max_s", low=low, high=60.0)
     _number(meta, "params.pipeline.event_offset_frames", low=-1000, high=1000, integer=True)
     _number(meta, "params.alpha", low=1e-4, high=0.49)
+    _number(meta, "params.smoothing_s", low=0.0, high=2.0)
     d = _number(meta, "policy.dofs", low=2, high=2, integer=True)
     m = _number(meta, "policy.n_rbf", low=2, high=1000, integer=True)
     _number(meta, "policy.basis_sigma2", positive=True)
@@ -777,6 +789,8 @@ class CalibrationTask:
         The sides to calibrate (every phase fitted in Step 1).
     policy : NullspacePolicy
         ``pi_ref`` (for the moments).
+    window : int
+        Samples of the APD's moving average (:meth:`ReferenceModel.smoothing_frames`).
     minus : list of NullspacePolicy
         Per group, Step 2 re-solved without that group's share.
     constraints : list of dict of int to ndarray (2, 2)
@@ -788,6 +802,7 @@ class CalibrationTask:
     part: "Partition"
     groups: list[tuple[str, str]]
     policy: NullspacePolicy
+    window: int
     minus: list[NullspacePolicy]
     constraints: list[dict[int, np.ndarray]]
     components: dict = field(default_factory=dict)
@@ -802,8 +817,8 @@ class CalibrationTask:
             rows = []
             for k in sorted(N):
                 m = own.phase == k
-                sq = projected_difference(own.X[m], own.U[m], pi_minus.predict, N[k])
                 c = local[m]
+                sq = projected_difference(own.X[m], own.U[m], pi_minus.predict, N[k], c, self.window)
                 sums, counts = np.bincount(c, weights=sq, minlength=ids.size), np.bincount(c, minlength=ids.size)
                 rows += [(k, int(j), int(counts[j]), float(sums[j])) for j in np.flatnonzero(counts)]
             cycles.append(rows)

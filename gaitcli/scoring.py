@@ -585,14 +585,15 @@ def score_subject(model: ReferenceModel, samples: Samples, *, subject: str, side
     sigma2 = model.sigma2_ref_
     # the APD, its limit, the identifiability and the templates on the interior samples (Samples.interior)
     scored = samples.interior_samples()
-    apd = cohort_policy_difference(scored, model.policy_.predict, model.constraint_, sigma2)
+    window = model.smoothing_frames(samples.rate_hz or model.cohort_.get("rate_hz"))
+    apd = cohort_policy_difference(scored, model.policy_.predict, model.constraint_, sigma2, window)
     ci = bootstrap_ci(apd, sigma2, n_boot=n_boot, seed=seed)
     limit = model.healthy_limit(scored)
     spread = speed_spread(samples.cycle)
     ident = [phase_identifiability(scored.X[m], scored.U[m], scored.cycle[m], spread=spread, phase=k, seed=seed)
              for k, m in ((k, scored.phase == k) for k in apd.phases)]
-    baselines = {"linear": template_difference(scored, model.linear_.predict, sigma2).value,
-                 "rbf": template_difference(scored, model.rbf_.predict, sigma2).value}
+    baselines = {"linear": template_difference(scored, model.linear_.predict, sigma2, window).value,
+                 "rbf": template_difference(scored, model.rbf_.predict, sigma2, window).value}
     if gait is None:
         curves, starts = cycle_curves(samples, CURVE_POINTS)
         gait = GaitSummary(np.round(curves, CURVE_DECIMALS), starts, (), (), "right" if side == "left" else "left",

@@ -70,3 +70,27 @@ def test_projected_difference_removes_the_task_exactly():
     other = lambda X: pi(X) + np.array([1.0, -2.0])
     d = np.array([1.0, -2.0]) @ N.T
     np.testing.assert_allclose(projected_difference(X, U, other, N), d @ d, rtol=1e-10)
+
+
+def test_smooth_runs_is_a_moving_average_within_each_cycle():
+    from gaitcli.apd import smooth_runs
+
+    D = np.array([[1.0, 0.0], [2.0, 0.0], [3.0, 0.0], [10.0, 1.0], [20.0, 1.0]])
+    cycles = np.array([0, 0, 0, 1, 1])
+    out = smooth_runs(D, cycles, 3)
+    # shrinking window at the ends of a run, never across cycles
+    np.testing.assert_allclose(out[:, 0], [1.5, 2.0, 2.5, 15.0, 15.0])
+    np.testing.assert_allclose(out[:, 1], [0.0, 0.0, 0.0, 1.0, 1.0])
+    np.testing.assert_array_equal(smooth_runs(D, cycles, 1), D)
+
+
+def test_smoothing_removes_the_noise_floor_of_the_projected_difference():
+    """White noise on u adds sigma^2 per free dimension to |N (u - pi)|^2; a moving average divides it by ~w."""
+    X, U, C, N, _ = _planted([0.7, 1.3], noise=0.0)
+    pi = lambda X: np.column_stack([2.5 * (-1.57 - X[:, 0]), 4.0 * (-0.44 - X[:, 1])])
+    rng = np.random.default_rng(3)
+    noisy = U + rng.normal(0, 0.5, U.shape)
+    raw = projected_difference(X, noisy, pi, N).mean()
+    smooth = projected_difference(X, noisy, pi, N, C, 12).mean()
+    assert raw == pytest.approx(0.25, rel=0.05)  # sigma^2 in the one nullspace dimension
+    assert smooth < raw / 8

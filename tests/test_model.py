@@ -65,6 +65,10 @@ def test_fit_learns_every_subset_and_calibrates(model, cohort):
             N = np.eye(2) - np.outer(e, e)
             m = own.phase == k
             d = (own.U[m] - pi_minus.predict(own.X[m])) @ N.T
+            # the model's 0.1 s moving average within each cycle (12 frames at 120 Hz), written out here
+            cyc = own.cycle[m]
+            d = np.concatenate([np.array([d[c == cyc][max(0, j - 5): j + 7].mean(axis=0) for j in range(np.sum(c == cyc))])
+                                for c in np.unique(cyc)])
             sq.append(np.einsum("nd,nd->n", d, d))
         assert row["apd"] == pytest.approx(np.concatenate(sq).mean() / model.sigma2_ref_, rel=1e-9)
         assert row["apd_phase"] == pytest.approx([s.mean() / model.sigma2_ref_ for s in sq], rel=1e-9)

@@ -232,9 +232,12 @@ def test_apd_and_label_do_not_change(rows, trained):
     _, _, model = trained
     row, legs = rows[("healthy", 85)]
     s = collect_samples(legs)
-    apd = cohort_policy_difference(s, model.policy_.predict, model.constraint_, model.sigma2_ref_)
+    scored = s.interior_samples()
+    apd = cohort_policy_difference(scored, model.policy_.predict, model.constraint_, model.sigma2_ref_,
+                                   model.smoothing_frames(s.rate_hz))
+    assert model.smoothing_frames(s.rate_hz) == 12  # 0.1 s at 120 Hz
     assert row.apd == apd.value and row.apd_phase == apd.phase_values
-    assert row.label == model.healthy_limit(s).label(apd.value)
+    assert row.label == model.healthy_limit(scored).label(apd.value)
     line = row.to_json()
     old = {k: v for k, v in line.items() if k != "personal"}  # a row written before issue #22
     back = SubjectScore.from_json(json.loads(json.dumps(old)), file="t", line=1)
