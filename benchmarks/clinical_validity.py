@@ -1,6 +1,6 @@
 """Clinical validity of the APD label on a held-out cohort recorded as clinics record (issue #18).
 
-    python benchmarks/clinical_validity.py [--quick] [--seed 0] [--jobs 2] [--out FILE.json]
+    python benchmarks/clinical_validity.py [--quick] [--seed 0] [--jobs 2] [--paper] [--out FILE.json]
 
 One command, seeded.  For each reference policy (linear, limit-cycle):
 
@@ -22,7 +22,7 @@ One command, seeded.  For each reference policy (linear, limit-cycle):
 Both legs of every subject are scored against the left-leg model: (a) from the first trial only,
 (b) from both trials.  Methods (each a row of the table):
 
-* ``paper``: Algorithm 2 on every phase (Step 1 + Eq. 10), limit ``exp(mean + 2 SD)`` of the LOSO APDs
+* ``paper`` (with ``--paper``): Algorithm 2 on every phase (Step 1 + Eq. 10), limit ``exp(mean + 2 SD)`` of the LOSO APDs
   of whole training recordings (gaitcli before issue #18);
 * ``valid``: :func:`gaitcli.scoring.score_subject` (the cohort constraint in every phase, a 5 %
   prediction limit from training subjects cut to the recording's cycles and speeds);
@@ -52,7 +52,7 @@ sys.path.insert(0, str(ROOT))
 
 import numpy as np
 
-from gaitcli.apd import approximate_policy_difference, fit_phases
+from benchmarks._algorithm2 import paper_reference
 from gaitcli.dataset import InputFile
 from gaitcli.identifiability import speed_spread
 from gaitcli.learning import Step1Options
@@ -193,28 +193,6 @@ def concat(parts: list[Samples]) -> Samples:
 
 
 # ----------------------------------------------------------------------------- methods
-def paper_calibration(model, S_ref: Samples) -> tuple[dict, float]:
-    """The paper's Algorithm 2 set-up from the fitted model: Step-1 RBFs per phase and the LOSO limit.
-
-    Each training subject is scored by Step 1 + Eq. (10) against Step 2 re-solved without it; the
-    limit is ``exp(mean + 2 SD)`` of the log APDs (gaitcli before issue #18).
-    """
-    phases = sorted({k for _, _, k in model.components_})
-    n_rbf = {k: int(np.median([c.n_rbf for (_, _, kk), c in model.components_.items() if kk == k])) for k in phases}
-    logs = []
-    for i, name in enumerate(S_ref.subjects):
-        own = S_ref.select(S_ref.subject == i)
-        pi = model.policy_.without(i)
-        fits = fit_phases(own, model.step1, n_rbf, prior=pi.predict)
-        logs.append(np.log(approximate_policy_difference(fits, pi.predict, model.sigma2_ref_).value))
-    return n_rbf, float(np.exp(np.mean(logs) + 2 * np.std(logs, ddof=1)))
-
-
-def paper(model, S: Samples, n_rbf: dict) -> float:
-    fits = fit_phases(S, model.step1, n_rbf, prior=model.policy_.predict)
-    return approximate_policy_difference(fits, model.policy_.predict, model.sigma2_ref_).value
-
-
 def auc(neg, pos) -> float:
     """ROC AUC: P(pathological > healthy), ties count half."""
     neg, pos = np.asarray(neg, float), np.asarray(pos, float)
@@ -257,7 +235,8 @@ def run_reference(ref_policy: str, seed: int, quick: bool, smoothing_s: float = 
                         np.concatenate([p.interior_mask() for p in parts]), parts[0].rate_hz)
         log(f"reference simulated ({S_ref.n_cycles()} cycles)")
         model = ReferenceModel(step1=Step1Options(**cfg["step1"]), side="left", smoothing_s=smoothing_s).fit(S_ref)
-        n_rbf, paper_thr = paper_calibration(model, S_ref) if with_paper else ({}, float("nan"))
+        paper = paper_reference(model, S_ref) if with_paper else None
+        paper_thr = paper.threshold if with_paper else float("nan")
         log(f"trained; cohort constraints (deg) {[round(c.theta_deg, 1) for c in model.constraint_.values()]}")
         # held-out cohort: trial 1 and trial 2 per subject; left/right policy per pattern
         sims = []
@@ -274,7 +253,11 @@ def run_reference(ref_policy: str, seed: int, quick: bool, smoothing_s: float = 
             per_trial = [None if data[(s["label"], t)] is None else
                          to_samples(data[(s["label"], t)], tmp / "test", heading=s["heading"],
                                     treadmill=s["treadmill"], noise_seed=s["seed"] + 7 + t) for t in (0, 1)]
-            task_only = s["group"] != "healthy" and not patterns[s["group"]][3]
+            # a pattern that leaves this reference's policy as it is changes the task only (stiff-knee and
+            # hemiparetic scale a gain, which a limit cycle does not have)
+            task_only = s["group"] != "healthy" and not (
+                patterns[s["group"]][3] and (patterns[s["group"]][0] is not healthy
+                                             or patterns[s["group"]][1].leg("left", DESIGN, healthy)[1] != healthy))
             for side in ("left", "right"):
                 path = s["group"] != "healthy" and not (s["group"].startswith("hemiparetic") and side == "right")
                 legs.append(dict(subject=s["label"], side=side, group=s["group"], pathological=path,
@@ -305,7 +288,7 @@ def run_reference(ref_policy: str, seed: int, quick: bool, smoothing_s: float = 
                 row.update(valid_apd=r.apd, valid_thr=r.threshold, valid_label=r.label,
                            ci=list(r.constraint_ci_deg), ident=list(r.identifiable),
                            linear=r.baselines["linear"], rbf=r.baselines["rbf"], fa_interval=list(r.false_alarm_interval))
-                row["paper_apd"], row["paper_thr"] = (paper(model, S, n_rbf) if with_paper else float("nan")), paper_thr
+                row["paper_apd"], row["paper_thr"] = (paper.apd(S) if with_paper else float("nan")), paper_thr
                 rows.append(row)
         log("scored")
     return dict(ref=ref_policy, seed=seed, quick=quick, rows=rows, wall_s=time.perf_counter() - t0,
@@ -391,9 +374,10 @@ def main(argv=None) -> list[dict]:
     ap.add_argument("--refs", default="linear,limit-cycle")
     ap.add_argument("--out", default=None, help="write the rows and the summary as JSON here")
     ap.add_argument("--smoothing-s", type=float, default=0.1, help="the model's APD moving average (s)")
-    ap.add_argument("--no-paper", action="store_true", help="skip the paper's Algorithm 2 (the 'before' rows)")
+    ap.add_argument("--paper", action="store_true",
+                    help="also score by the paper's Algorithm 2 (the 'before' rows; Step 1 per leg, slow)")
     args = ap.parse_args(argv)
-    tasks = [(r, args.seed, args.quick, args.smoothing_s, not args.no_paper) for r in args.refs.split(",")]
+    tasks = [(r, args.seed, args.quick, args.smoothing_s, args.paper) for r in args.refs.split(",")]
     t0 = time.perf_counter()
     if args.jobs > 1 and len(tasks) > 1:
         with mp.get_context("fork").Pool(min(args.jobs, len(tasks))) as pool:

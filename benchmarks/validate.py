@@ -43,7 +43,7 @@ from gaitcli.learning import Step1Options
 from gaitcli.model import ReferenceModel
 from gaitcli.nullspace import cpe, nmse, policy_variance, upe
 from gaitcli.samples import Samples
-from gaitcli.scoring import score_subject
+from benchmarks._algorithm2 import paper_reference  # noqa: E402  (the paper's Algorithm 2, as reproduced here)
 from gaitcli.simulate import (
     LimitCyclePolicy,
     LinearPolicy,
@@ -134,13 +134,17 @@ def projectors(A: np.ndarray) -> np.ndarray:
 def fit_model(S: Samples, cfg: dict) -> ReferenceModel:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return ReferenceModel(step1=Step1Options(**cfg["step1"]), side="left", n_jobs=1).fit(S)
+        model = ReferenceModel(step1=Step1Options(**cfg["step1"]), side="left", n_jobs=1).fit(S)
+        model.paper_ = paper_reference(model, S)  # Algorithm 2 as published (benchmarks/_algorithm2.py)
+        return model
 
 
 def score(model, S: Samples, subj: str, cfg: dict):
+    """The paper's Algorithm 2 (Step 1 + Eq. 10, limit mean + 2 SD): this study reproduces the paper;
+    ``gait score``'s own scoring is validated by ``benchmarks/clinical_validity.py``."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return score_subject(model, S, subject=subj, side="left", n_boot=cfg["n_boot"])
+        return model.paper_.score(S)
 
 
 # ----------------------------------------------------------------------------- Fig. 10
@@ -230,7 +234,7 @@ def apd_task(seed: int, ref_policy: str, cfg: dict, n_cycles: int | None = None,
                                  "label": r.label, "z": r.z})
     return {"seed": seed, "ref": ref_policy, "tag": tag, "n_cycles": n_cycles, "noise_deg": noise_deg,
             "rows": rows, "templates": templates, "failed": failed, "fit_s": fit_s, "step2": model.diagnostics()["step2"],
-            "threshold": model.calibration_.threshold}
+            "threshold": model.paper_.threshold}
 
 
 def kin_task(seed: int, cfg: dict):
