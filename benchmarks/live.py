@@ -44,7 +44,7 @@ from gaitcli.cli import app  # noqa: E402
 from gaitcli.simulate import simulate_trial, write_trial  # noqa: E402
 from gaitcli.stream import LiveOptions, LiveSession, frame_datagrams, impair, load_pipeline, read_for_stream  # noqa: E402
 from gaitcli.stream import _live  # noqa: E402
-from gaitcli.stream._pipeline import jsonable  # noqa: E402
+from gaitcli.modelfile import jsonable  # noqa: E402
 from gaitcli.stream._protocol import parse_datagram  # noqa: E402
 
 

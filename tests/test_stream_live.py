@@ -127,14 +127,17 @@ def test_loopback_live_equals_score_of_the_record_and_samples_of_the_file(setup,
     assert summary["stream"]["rejected"] == {"queue_overflow": 0} and summary["stream"]["frames"] == n
     assert summary["record"]["frames"] == n
     cycles = [r for r in rows if r["type"] == "cycle"]
-    from_record = score_rows(model, record)
+    from_record, from_file = score_rows(model, record), score_rows(model, path)
     for side in ("left", "right"):
         last = [r for r in cycles if r["side"] == side][-1]
-        assert last["window_cycles"] == from_record[side]["n_cycles"]
-        # the record holds exactly what the session analysed: the same APD to the last bit
-        assert last["apd"] == pytest.approx(from_record[side]["apd"], rel=1e-12)
-        assert last["apd_ci"] == pytest.approx(from_record[side]["apd_ci"], rel=1e-12)
-        assert last["label"] == from_record[side]["label"]
+        assert last["window_cycles"] == from_record[side]["n_cycles"] == from_file[side]["n_cycles"]
+        # the record holds exactly what the session analysed: the same score to the last bit
+        for key in ("apd", "apd_ci", "apd_phase", "z", "threshold", "false_alarm_rate", "constraint_ci_deg"):
+            assert last[key] == pytest.approx(from_record[side][key], rel=1e-12), key
+        assert last["label"] == from_record[side]["label"] and last["identifiable"] == from_record[side]["identifiable"]
+        # the acceptance of #21: the streamed file's own score within 1 % (float32 stream values), same label
+        assert last["apd"] == pytest.approx(from_file[side]["apd"], rel=0.01)
+        assert last["label"] == from_file[side]["label"]
     # and it is the streamed file up to float32: same cycles, phases and samples as gait score of the file
     pipeline = load_pipeline(model).pipeline
     for a, b in zip(pipeline.analyse_file(InputFile(record, "S4"), "both"),
@@ -178,6 +181,10 @@ def test_lossy_stream_completes_reports_losses_and_gaps(setup):
         assert r["assessable"] == (r["apd"] is not None) or not r["accepted"]
     assert sum(r["filled_frames"] for r in rows) > 100
     assert all(r["lost_frames"] <= st.lost_frames for r in rows)
+    for side in ("left", "right"):  # the acceptance of #21: the final APD within 10 % of the lossless stream's
+        final = [r for r in rows if r["side"] == side and r["assessable"]][-1]
+        lossless = [r for r in ref if r["side"] == side and r["assessable"]][-1]
+        assert final["apd"] == pytest.approx(lossless["apd"], rel=0.1)
 
 
 @pytest.mark.slow

@@ -39,6 +39,9 @@ from gaitcli.stream._protocol import parse_datagram
 MAX_EARLY = 4800
 #: Frame rates MVN records at; an estimate within 1 % of one is snapped to it.
 MVN_RATES = (24.0, 25.0, 30.0, 50.0, 60.0, 100.0, 120.0, 200.0, 240.0)
+#: Score fields of a cycle row, as in ``gait score``'s rows (None until the leg is assessable).
+SCORE_FIELDS = ("apd", "apd_ci", "apd_phase", "z", "label", "threshold", "false_alarm_rate", "baselines",
+                "constraint_ci_deg", "identifiable")
 
 
 @dataclass(frozen=True)
@@ -62,8 +65,11 @@ class LiveOptions:
         assessable.
     lookahead_s : float, default=0.6
         Stream time after a cycle's closing heel strike before it is final.
-    step_s : float, default=0.1
-        Stream time between two analyses of the history window.
+    step_s : float, default=0.2
+        Stream time between two analyses of the history window (each analysis
+        runs events, cycles and phases on the whole window: at 0.1 s they took
+        most of the stream handling's CPU; a cycle waits for the next analysis
+        after its look-ahead, on average ``step_s / 2``).
     subject : str, default="live"
     seed : int, default=0
         Seed of Step 1 and the bootstrap (as ``gait score --seed``).
@@ -85,7 +91,7 @@ class LiveOptions:
     max_gap_s: float = 0.05
     max_filled: float = 0.5
     lookahead_s: float = 0.6
-    step_s: float = 0.1
+    step_s: float = 0.2
     subject: str = "live"
     seed: int = 0
     source: str = "stream"
@@ -310,15 +316,14 @@ class LiveSession:
         return rows
 
     def _score(self, side: str, windows: list, last: dict | None, changed: bool) -> dict:
-        out = {"window_cycles": len(windows), "apd": None, "apd_ci": None, "apd_phase": None, "z": None,
-               "label": None, "threshold": None, "baselines": None, "assessable": False, "note": ""}
+        out = {"window_cycles": len(windows), **dict.fromkeys(SCORE_FIELDS), "assessable": False, "note": ""}
         if not windows:
             out["note"] = "no accepted cycles yet"
             return out
         if not changed:
             out["note"] = "cycle not accepted; window unchanged"
             if last is not None and last.get("assessable"):
-                out.update({k: last[k] for k in ("apd", "apd_ci", "apd_phase", "z", "label", "threshold", "baselines")})
+                out.update({k: last[k] for k in SCORE_FIELDS})
             return out
         samples = pipe.join_samples(windows, self.options.subject)
         why = pipe.not_assessable(self.pipeline, samples)
@@ -328,7 +333,9 @@ class LiveSession:
         s = pipe.score(self.pipeline, samples, subject=self.options.subject, side=side,
                        files=(self.options.source,), seed=self.options.seed)
         out.update(apd=s.apd, apd_ci=list(s.apd_ci), apd_phase=list(s.apd_phase), z=s.z, label=s.label,
-                   threshold=s.threshold, baselines=dict(s.baselines), assessable=True, n_samples=s.n_samples)
+                   threshold=s.threshold, false_alarm_rate=s.false_alarm_rate, baselines=dict(s.baselines),
+                   constraint_ci_deg=list(s.constraint_ci_deg), identifiable=list(s.identifiable), assessable=True,
+                   n_samples=s.n_samples)
         return out
 
     def summary(self) -> dict:
