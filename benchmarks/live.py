@@ -206,13 +206,18 @@ def main() -> None:
         if args.loss_seeds:
             slow = trial(tmp, 120.0, 10)
             print("30 % loss + 5 % reorder at 120 Hz (final APD per leg, lossless -> lossy):")
+            within = legs = 0
             for row in lossy(model, slow, args.loss_seeds):
                 parts = []
                 for side, a in row["clean"].items():
                     b = row["lossy"][side]
-                    parts.append(f"{side} {a:.4g} -> {b:.4g} ({b / a:.2f} x)" if a and b else f"{side} {a} -> {b}")
+                    legs += 1
+                    within += bool(a and b and abs(b / a - 1) <= 0.1)
+                    parts.append(f"{side} {a:.4g} -> {b:.4g} ({100 * (b / a - 1):+.1f} %)" if a and b
+                                 else f"{side} {a} -> {b}")
                 print(f"  seed {row['seed']}: {'; '.join(parts)}; lost {row['lost']} of {row['frames']} frames, "
                       f"{row['filled']} frames with interpolated joint angles")
+            print(f"  {within} of {legs} legs within 10 % of the lossless APD (goal: all)")
 
 
 if __name__ == "__main__":
