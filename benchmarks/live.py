@@ -18,7 +18,10 @@ same run (3 subjects x 2 cadences x 8 cycles, ``--events zeni --phases contacts 
 4. **Loss** (``--loss-seeds N``): the 120 Hz trial with 30 % of datagrams dropped and 5 % reordered,
    final APD per leg against the lossless stream's, and the frames interpolated.
 
-Run: ``python benchmarks/live.py [--cycles 20] [--loss-seeds 3]`` (about 3-6 minutes on 2 cores).
+Run: ``python benchmarks/live.py [--cycles 20] [--loss-seeds 3]`` (about 1-2 minutes on 2 cores).
+``--identifiability-kmeans N`` measures a proposed change to :mod:`gaitcli.identifiability` (not
+made there): its RBF regression's k-means centres fitted on at most N evenly strided states
+(monkeypatched in this process only, so it changes parts 1, 2 and 4, not the UDP run).
 Goals: stream handling under 10 % of one core at 240 Hz; latency under 50 ms.
 """
 
@@ -174,7 +177,14 @@ def main() -> None:
     parser.add_argument("--cycles", type=int, default=20, help="gait cycles of the 240 Hz trial")
     parser.add_argument("--loss-seeds", type=int, default=3, help="lossy runs (0 skips part 4)")
     parser.add_argument("--port", type=int, default=9799)
+    parser.add_argument("--identifiability-kmeans", type=int, default=0, metavar="N",
+                        help="proposal: identifiability's k-means on at most N states (0: as in gaitcli)")
     args = parser.parse_args()
+    if args.identifiability_kmeans > 0:
+        from gaitcli import identifiability
+
+        fit, cap = identifiability.fit_basis, args.identifiability_kmeans
+        identifiability.fit_basis = lambda X, m, seed: fit(X[:: max(1, -(-len(X) // cap))], m, seed=seed)
     with tempfile.TemporaryDirectory() as tmp_s:
         tmp = Path(tmp_s)
         print("training the tiny reference ...", file=sys.stderr)
@@ -183,7 +193,8 @@ def main() -> None:
         r = in_process(model, fast)
         d = r["duration_s"]
         handling = r["total_cpu"] - r["score_cpu"]
-        print(f"command: python benchmarks/live.py --cycles {args.cycles} --loss-seeds {args.loss_seeds}")
+        extra = f" --identifiability-kmeans {args.identifiability_kmeans}" if args.identifiability_kmeans else ""
+        print(f"command: python benchmarks/live.py --cycles {args.cycles} --loss-seeds {args.loss_seeds}{extra}")
         print(f"240 Hz full body: {d:.1f} s of walking, {r['datagrams']} datagrams, {r['cycles']} cycles")
         print(f"  baseline, parsing only:         {100 * r['parse_cpu'] / d:6.2f} % of one core")
         print(f"  stream handling (no scoring):   {100 * handling / d:6.2f} % of one core  "

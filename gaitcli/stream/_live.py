@@ -67,12 +67,12 @@ class LiveOptions:
         Stream time after a cycle's closing heel strike before it is final.
     step_s : float, default=0.2
         Stream time between two analyses of the history window (each analysis
-        runs events, cycles and phases on the whole window: at 0.1 s they took
-        most of the stream handling's CPU; a cycle waits for the next analysis
+        runs events, cycles and phases on the whole window: at 0.1 s that was
+        half of the stream handling's CPU at 240 Hz; a cycle waits for the next analysis
         after its look-ahead, on average ``step_s / 2``).
     subject : str, default="live"
     seed : int, default=0
-        Seed of Step 1 and the bootstrap (as ``gait score --seed``).
+        Seed of the bootstrap and the identifiability measure (as ``gait score --seed``).
     source : str, default="stream"
         Name written as the recording's path and in the rows' ``files``.
     defer_scoring : bool, default=False

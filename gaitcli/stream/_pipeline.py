@@ -116,5 +116,6 @@ def not_assessable(pipeline: LivePipeline, samples: Samples) -> str | None:
 
 def score(pipeline: LivePipeline, samples: Samples, *, subject: str, side: str, files: tuple[str, ...],
           seed: int = 0) -> SubjectScore:
-    """Algorithm 2 (Step 1, Eq. 10, Eq. 11, bootstrap, calibration) on one leg's cycles."""
+    """``gait score``'s score of one leg's cycles: Eq. (11) against the model's cohort constraint per
+    phase, its bootstrap interval, the healthy limit matched to the cycles, identifiability."""
     return score_subject(pipeline.model, samples, subject=subject, side=side, files=files, seed=seed)
