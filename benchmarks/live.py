@@ -18,7 +18,13 @@ same run (3 subjects x 2 cadences x 8 cycles, ``--events zeni --phases contacts 
 4. **Loss** (``--loss-seeds N``): the 120 Hz trial with 30 % of datagrams dropped and 5 % reordered,
    final APD per leg against the lossless stream's, and the frames interpolated.
 
-Run: ``python benchmarks/live.py [--cycles 20] [--loss-seeds 3]`` (about 1-2 minutes on 2 cores).
+5. **Sample data** (``--sample-seeds N``): the reference of the README walk-through (``gait train
+   gaitcli/sample_data/reference --events zeni --phases contacts``); every test recording of
+   ``gaitcli/sample_data/test`` streamed in process with ``--window 0``: the final APD and label per
+   leg against ``gait score`` of the file, then N lossy runs (30 % drop, 5 % reorder) against the
+   lossless stream, per kind of subject (normal / abnormal).
+
+Run: ``python benchmarks/live.py [--cycles 20] [--loss-seeds 3] [--sample-seeds 3]`` (about 1-2 minutes on 2 cores).
 ``--identifiability-kmeans N`` measures a proposed change to :mod:`gaitcli.identifiability` (not
 made there): its RBF regression's k-means centres fitted on at most N evenly strided states
 (monkeypatched in this process only, so it changes parts 1, 2 and 4, not the UDP run).
@@ -172,11 +178,59 @@ def lossy(model: Path, path: Path, seeds: int) -> list[dict]:
     return out
 
 
+def final(model_pipeline, frames, options=None) -> dict:
+    """Each leg's last assessable row of a session fed ``frames`` (None when none)."""
+    s = LiveSession(model_pipeline, options or LiveOptions())
+    rows = [r for f in frames for d in f for r in s.feed(d)] + s.finish()
+    return {side: ([r for r in rows if r["side"] == side and r["assessable"]] or [None])[-1] for side in s.legs}
+
+
+def sample_data(tmp: Path, seeds: int) -> None:
+    data = ROOT / "gaitcli" / "sample_data"
+    model = tmp / "zeni.gaitref"
+    cli("train", str(data / "reference"), "-o", str(model), "--events", "zeni", "--phases", "contacts", "--jobs", "1")
+    pipeline = load_pipeline(model)
+    rel, labels, legs = [], 0, 0
+    lossy_err: dict[str, list[float]] = {"normal": [], "abnormal": []}
+    flips = unscored = 0
+    for path in sorted((data / "test").glob("*/*.mvnx.gz")):
+        kind = path.parent.name.split("_")[1]
+        result = CliRunner().invoke(app, ["score", str(model), str(path), "--format", "json", "--jobs", "1"])
+        if result.exit_code:
+            raise SystemExit(result.output)
+        ref = {r["side"]: r for r in map(json.loads, result.output.splitlines())}
+        rec = read_for_stream(path)
+        clean = final(pipeline, frame_datagrams(rec))
+        for side, row in clean.items():
+            legs += 1
+            rel.append(abs(row["apd"] / ref[side]["apd"] - 1))
+            labels += row["label"] == ref[side]["label"]
+        for seed in range(seeds):
+            lossy = final(pipeline, impair(frame_datagrams(rec), loss=0.3, reorder=0.05, seed=seed))
+            for side, row in lossy.items():
+                if row is None:
+                    unscored += 1
+                    continue
+                lossy_err[kind].append(row["apd"] / clean[side]["apd"] - 1)
+                flips += row["label"] != clean[side]["label"]
+    print(f"sample data, {legs} legs of {legs // 2} test recordings, live (--window 0) against gait score of the file:")
+    print(f"  APD relative difference: max {max(rel):.1e}, median {np.median(rel):.1e} (goal < 1 %); "
+          f"labels equal on {labels} of {legs}")
+    if seeds:
+        print(f"  30 % loss + 5 % reorder, {seeds} seeds: {unscored} legs not assessable, {flips} labels changed")
+        for kind, err in lossy_err.items():
+            e = np.abs(err)
+            print(f"  {kind} legs: {np.sum(e <= 0.1)} of {e.size} within 10 % of the lossless APD, "
+                  f"median {100 * np.median(e):.1f} %, max {100 * e.max():.1f} %")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cycles", type=int, default=20, help="gait cycles of the 240 Hz trial")
     parser.add_argument("--loss-seeds", type=int, default=3, help="lossy runs (0 skips part 4)")
     parser.add_argument("--port", type=int, default=9799)
+    parser.add_argument("--sample-seeds", type=int, default=-1,
+                        help="part 5: lossy runs per sample recording (-1 skips part 5, 0 runs only the lossless one)")
     parser.add_argument("--identifiability-kmeans", type=int, default=0, metavar="N",
                         help="proposal: identifiability's k-means on at most N states (0: as in gaitcli)")
     args = parser.parse_args()
@@ -194,6 +248,7 @@ def main() -> None:
         d = r["duration_s"]
         handling = r["total_cpu"] - r["score_cpu"]
         extra = f" --identifiability-kmeans {args.identifiability_kmeans}" if args.identifiability_kmeans else ""
+        extra += f" --sample-seeds {args.sample_seeds}" if args.sample_seeds >= 0 else ""
         print(f"command: python benchmarks/live.py --cycles {args.cycles} --loss-seeds {args.loss_seeds}{extra}")
         print(f"240 Hz full body: {d:.1f} s of walking, {r['datagrams']} datagrams, {r['cycles']} cycles")
         print(f"  baseline, parsing only:         {100 * r['parse_cpu'] / d:6.2f} % of one core")
@@ -229,6 +284,8 @@ def main() -> None:
                 print(f"  seed {row['seed']}: {'; '.join(parts)}; lost {row['lost']} of {row['frames']} frames, "
                       f"{row['filled']} frames with interpolated joint angles")
             print(f"  {within} of {legs} legs within 10 % of the lossless APD (goal: all)")
+        if args.sample_seeds >= 0:
+            sample_data(tmp, args.sample_seeds)
 
 
 if __name__ == "__main__":
