@@ -134,7 +134,9 @@ def phase_identifiability(
     ids, inverse = np.unique(cycles, return_inverse=True)
     n_cyc = int(ids.size)
     m = int(max(1, min(n_rbf, X.shape[0] // 10)))
-    basis = fit_basis(X, m, seed=seed)
+    # the k-means centres from at most 1000 evenly spaced states (a live window's score: 61 -> 37 ms; same
+    # identifiable flags, intervals within 0.1 deg on the 12 windows checked); the features use every state
+    basis = fit_basis(X[:: max(1, -(-X.shape[0] // 1000))], m, seed=seed)
     Phi = basis(X)
     G = Phi.T @ Phi
     W = ridge_regression(Phi, U, ridge * float(np.trace(G)) / m)
