@@ -30,7 +30,7 @@ import numpy as np  # noqa: E402
 from gaitcli.dataset import InputFile  # noqa: E402
 from gaitcli.errors import GaitError  # noqa: E402
 from gaitcli.events import DETECTORS, KINEMATIC, CalibratedEvents, calibrate  # noqa: E402
-from gaitcli.events._calibrate import KINDS, SIDES, leg_errors, reference_times  # noqa: E402
+from gaitcli.events._calibrate import KINDS, SIDES, reference_times, side_errors  # noqa: E402
 from gaitcli.pipeline import Pipeline  # noqa: E402
 
 
@@ -39,14 +39,9 @@ def legs_of(path: Path):
 
 
 def pooled_errors(legs, detector, lag, window=None, source="file"):
-    out = {(s, k): [] for s in SIDES for k in KINDS}
-    for leg in legs:
-        ref = reference_times(leg, source)
-        if ref is None or not detector.available(leg):
-            continue
-        for kind, e in leg_errors(leg, detector, ref[1], max_lag_s=lag, window_s=window).items():
-            out[(leg.side, kind)].extend(e)
-    return out
+    """:func:`gaitcli.events._calibrate.side_errors` as lists (so held-out halves can be added up)."""
+    return {key: list(v) for key, v in side_errors(legs, detector, reference=source, max_lag_s=lag,
+                                                    window_s=window).items()}
 
 
 def add(into, errors):
