@@ -43,7 +43,7 @@ import numpy as np
 from gaitcli.identifiability import CohortConstraint
 from gaitcli.learning import NullspaceComponent, Step1Options, fit_nullspace_component
 from gaitcli.nullspace import ConstraintEstimate, estimate_constraint
-from gaitcli.samples import Samples
+from gaitcli.samples import Samples, smooth_runs
 
 Policy = Callable[[np.ndarray], np.ndarray]
 
@@ -161,27 +161,6 @@ def approximate_policy_difference(fits: list[PhaseFit], policy: Policy, sigma2_r
         diff = f.V - policy(f.X) @ f.constraint.N.T  # v_kn - N_k pi_ref(x_kn)
         parts.append((f.phase, np.einsum("nd,nd->n", diff, diff), f.cycles))
     return _summarise(parts, sigma2_ref)
-
-
-def smooth_runs(D: np.ndarray, cycles: np.ndarray, window: int) -> np.ndarray:
-    """Centred moving average of ``D`` over ``window`` samples within each run of one cycle id.
-
-    The runs are the samples of one cycle (one phase of it, in time order); at
-    a run's ends the window shrinks to the samples it has, so nothing is
-    averaged across cycles.  ``window <= 1`` returns ``D`` unchanged.
-    """
-    if window <= 1 or D.shape[0] == 0:
-        return D
-    out = np.empty_like(D)
-    before, after = (int(window) - 1) // 2, int(window) // 2
-    cuts = np.flatnonzero(np.diff(cycles) != 0) + 1
-    for lo, hi in zip(np.r_[0, cuts], np.r_[cuts, D.shape[0]]):
-        n = hi - lo
-        i = np.arange(n)
-        start, stop = np.maximum(i - before, 0), np.minimum(i + after + 1, n)
-        cs = np.concatenate([np.zeros((1, D.shape[1])), np.cumsum(D[lo:hi], axis=0)])
-        out[lo:hi] = (cs[stop] - cs[start]) / (stop - start)[:, None]
-    return out
 
 
 def projected_difference(X: np.ndarray, U: np.ndarray, policy: Policy, N: np.ndarray,

@@ -36,12 +36,13 @@ modulo 180 deg), so the two can be compared.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from gaitcli.nullspace import ridge_regression
 from gaitcli.rbf import fit_basis
+from gaitcli.samples import smooth_runs
 
 #: Smallest :func:`speed_spread` that counts as several speeds (fixed before the held-out benchmark).
 MIN_SPEED_SPREAD = 0.15
@@ -68,6 +69,8 @@ class PhaseIdentifiability:
     speed_spread : float
         :func:`speed_spread` of the recording.
     identifiable : bool
+    scatter : ndarray (2, 2)
+        ``C`` per sample: the task variation (along the constraint row) plus the noise floor.
     """
 
     phase: int
@@ -77,6 +80,7 @@ class PhaseIdentifiability:
     task_ratio: float
     speed_spread: float
     identifiable: bool
+    scatter: np.ndarray = field(default_factory=lambda: np.zeros((2, 2)), repr=False, compare=False)
 
     def to_json(self) -> dict:
         return {"phase": self.phase, "n_cycles": self.n_cycles, "theta_deg": self.theta_deg,
@@ -103,7 +107,7 @@ def _major_direction(C: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def phase_identifiability(
     X: np.ndarray, U: np.ndarray, cycles: np.ndarray, *, spread: float, phase: int = 0, n_rbf: int = 20,
     ridge: float = 1e-6, n_boot: int = 200, max_ci_deg: float = MAX_CI_DEG, min_cycles: int = 5,
-    min_speed_spread: float = MIN_SPEED_SPREAD, seed: int = 0,
+    min_speed_spread: float = MIN_SPEED_SPREAD, seed: int = 0, window: int = 1,
 ) -> PhaseIdentifiability:
     """Identifiability of one phase's constraint from the subject's own cycles (module docstring).
 
@@ -129,8 +133,15 @@ def phase_identifiability(
     min_speed_spread : float, default=0.15
         Smallest ``spread`` that counts as several speeds.
     seed : int
+    window : int, default=1
+        Samples of a moving average of ``x`` and ``u`` within each cycle before
+        the regression (:func:`gaitcli.samples.smooth_runs`): angle noise in
+        ``x`` turns the residuals along the regression's gradient (0.5 deg noise,
+        simulated stance: 2.6 deg pooled against the true 126.9; with 0.1 s of
+        averaging 132.6), and in ``u`` it adds a floor.
     """
-    X, U = np.asarray(X, float), np.asarray(U, float)
+    X = smooth_runs(np.asarray(X, float), cycles, window)
+    U = smooth_runs(np.asarray(U, float), cycles, window)
     ids, inverse = np.unique(cycles, return_inverse=True)
     n_cyc = int(ids.size)
     m = int(max(1, min(n_rbf, X.shape[0] // 10)))
@@ -144,7 +155,8 @@ def phase_identifiability(
     outer = R[:, :, None] * R[:, None, :]
     Cc = np.zeros((n_cyc, 2, 2))
     np.add.at(Cc, inverse, outer)
-    vec, lam = _major_direction(Cc.sum(axis=0))
+    scatter = Cc.sum(axis=0) / max(X.shape[0], 1)
+    vec, lam = _major_direction(scatter)
     theta = float(_angle_deg(vec))
     ratio = float((lam[1] - lam[0]) / lam[0]) if lam[0] > 0 else float("inf")
     rng = np.random.default_rng(seed)
@@ -156,7 +168,7 @@ def phase_identifiability(
     half = float(min(90.0, 0.5 * (hi - lo)))
     return PhaseIdentifiability(
         phase=int(phase), n_cycles=n_cyc, theta_deg=theta, constraint_ci_deg=half, task_ratio=ratio,
-        speed_spread=float(spread),
+        speed_spread=float(spread), scatter=scatter,
         identifiable=bool(n_cyc >= min_cycles and half <= max_ci_deg and spread >= min_speed_spread),
     )
 
@@ -219,25 +231,36 @@ class CohortConstraint:
                    float(d["sd_deg"]), int(d["n"]))
 
 
-def cohort_constraint(rows: np.ndarray, phase: int) -> CohortConstraint:
-    """:class:`CohortConstraint` from the training subjects' constraint rows of one phase.
+def cohort_constraint(scatters: np.ndarray, phase: int) -> CohortConstraint:
+    """:class:`CohortConstraint` from the training subjects' task-variation scatters of one phase.
 
-    The rows are each training subject-side's task direction
-    (:attr:`PhaseIdentifiability.theta_deg` of its multi-speed data), not
-    Eq. (10) on Step 1's ``u_ns``: on simulated gait Eq. (10) gave 99 / 115 deg
-    in phases 2 / 1 against the true 114.0 / 126.9 deg, the task direction
-    107.9 / 113.6 deg (docs/validation.md, "Clinical validity").
+    The constraint row is the major eigenvector of the summed scatters
+    ``sum_i C_i`` (:attr:`PhaseIdentifiability.scatter`): under
+    ``C_i = s_i a a^T + e_i I`` the sum is ``(sum s_i) a a^T + (sum e_i) I``,
+    so the isotropic noise of every subject drops out and subjects with more
+    task variation count more.  (The mean of each subject's unit direction let
+    one noisy subject turn it: 0.5 deg angle noise, simulated stance, subjects at
+    134, 176 and 56 deg against the true 126.9.)  Not Eq. (10) on Step 1's
+    ``u_ns`` either, which gave 99 / 115 deg in phases 2 / 1 against the true
+    114.0 / 126.9 deg (docs/validation.md, "Clinical validity").
 
     Parameters
     ----------
-    rows : ndarray (n, 2)
-        One constraint row per training subject-side (any sign and scale).
+    scatters : ndarray (n, 2, 2)
+        One scatter per training subject-side.
     phase : int
+
+    Returns
+    -------
+    CohortConstraint
+        ``sd_deg`` is the SD of the subjects' own major directions about the
+        cohort's (a spread, for the record; it does not enter scoring).
     """
-    rows = np.asarray(rows, float).reshape(-1, 2)
-    unit = rows / np.linalg.norm(rows, axis=1, keepdims=True)
-    vec, _ = _major_direction(np.einsum("ni,nj->ij", unit, unit))
+    scatters = np.asarray(scatters, float).reshape(-1, 2, 2)
+    vec, _ = _major_direction(scatters.sum(axis=0))
     theta = float(_angle_deg(vec))
-    diff = np.mod(_angle_deg(unit) - theta + 90.0, 180.0) - 90.0
-    sd = float(np.sqrt(np.mean(diff**2) * unit.shape[0] / max(unit.shape[0] - 1, 1)))
-    return CohortConstraint(int(phase), vec.reshape(1, 2), theta, sd, int(unit.shape[0]))
+    own, _ = _major_direction(scatters)
+    diff = np.mod(_angle_deg(own) - theta + 90.0, 180.0) - 90.0
+    n = scatters.shape[0]
+    sd = float(np.sqrt(np.mean(diff**2) * n / max(n - 1, 1)))
+    return CohortConstraint(int(phase), vec.reshape(1, 2), theta, sd, int(n))

@@ -203,7 +203,8 @@ class ReferenceModel:
         self.timings_ = {}
         t0 = clock()
         names = [p.subject for p in parts]
-        step1 = parallel_map(call, [Step1Task(p, self.step1, self.pipeline.phases.n_phases) for p in parts],
+        step1 = parallel_map(call, [Step1Task(p, self.step1, self.pipeline.phases.n_phases, self.smoothing_s)
+                                    for p in parts],
                              backend, progress, [f"Step 1 {s}" for s in names])
         self.notes_ = [note for r in step1 for note in r.notes]
         self.unreadable_ = [path for r in step1 for path in r.unreadable]
@@ -240,15 +241,15 @@ class ReferenceModel:
         t0 = clock()
         # the cohort constraint of each phase, from every (subject, side)'s task direction
         phases = sorted({k for _, _, k in self.components_})
-        rows = {key: r.constraint_rows[key] for r in step1 for key in r.constraint_rows}
-        self.constraint_ = {k: cohort_constraint(np.array([a for key, a in sorted(rows.items()) if key[2] == k]), k)
-                            for k in phases}
+        scatters = {key: r.scatters[key] for r in step1 for key in r.scatters}
+        self.constraint_ = {k: cohort_constraint(np.array([c for key, c in sorted(scatters.items()) if key[2] == k]),
+                                                 k) for k in phases}
         # leave-one-subject-out: each (subject, side) scored as a new subject would be, per cycle, against
-        # Step 2 re-solved without its share and the cohort constraint without its task direction
+        # Step 2 re-solved without its share and the cohort constraint without its scatter
         index = {g: i for i, g in enumerate(groups)}
         tasks = [CalibrationTask(p, r.groups, self.policy_.predictor(), self.smoothing_frames(r.rate_hz),
                                  [self.policy_.without(index[g]) for g in r.groups],
-                                 [{k: cohort_constraint(np.array([a for key, a in sorted(rows.items())
+                                 [{k: cohort_constraint(np.array([c for key, c in sorted(scatters.items())
                                                                   if key[2] == k and key[:2] != g]), k).N
                                    for k in phases} for g in r.groups], r.components)
                  for p, r in zip(parts, step1)]
@@ -261,7 +262,7 @@ class ReferenceModel:
         self.loso_cycles_ = CycleTable.from_array(np.array(
             [(i, k, cycle, n, v) for i, g_rows in enumerate(per_group) for k, cycle, n, v in g_rows], float))
         identifiable = {key: r.identifiable[key] for r in step1 for key in r.identifiable}
-        self.loso_ = [_loso_row(self.loso_cycles_, i, g, self.sigma2_ref_, {k: rows[(*g, k)] for k in phases})
+        self.loso_ = [_loso_row(self.loso_cycles_, i, g, self.sigma2_ref_, {k: scatters[(*g, k)] for k in phases})
                       | {"identifiable": [identifiable[(*g, k)] for k in phases]} for i, g in enumerate(cal_groups)]
         weak = [k for k in phases if not any(identifiable[key] for key in identifiable if key[2] == k)]
         if weak:
@@ -303,8 +304,8 @@ class ReferenceModel:
         return self
 
     def smoothing_frames(self, rate_hz: float | None) -> int:
-        """Samples of the APD's moving average at a frame rate (1 when the rate is unknown)."""
-        return max(1, int(round(self.smoothing_s * rate_hz))) if rate_hz else 1
+        """Samples of the APD's moving average at a frame rate (:func:`smoothing_frames`)."""
+        return smoothing_frames(self.smoothing_s, rate_hz)
 
     def healthy_limit(self, samples: Samples) -> PredictionLimit:
         """The healthy limit of the APD for a recording like ``samples`` (one subject and side).
@@ -462,6 +463,11 @@ class ReferenceModel:
         model.meta_ = meta
         model.n_phases_ = meta["n_phases"]
         return model
+
+
+def smoothing_frames(smoothing_s: float, rate_hz: float | None) -> int:
+    """Samples of a moving average of ``smoothing_s`` seconds at ``rate_hz`` (1 when the rate is unknown)."""
+    return max(1, int(round(smoothing_s * rate_hz))) if rate_hz else 1
 
 
 class NotFittedError(ValueError, AttributeError):
@@ -665,7 +671,7 @@ class _Step1Result:
     curve_moments: tuple
     start_sum: np.ndarray
     start_count: np.ndarray
-    constraint_rows: dict = field(default_factory=dict)
+    scatters: dict = field(default_factory=dict)
     identifiable: dict = field(default_factory=dict)
     rate_hz: float | None = None
 
@@ -686,9 +692,11 @@ class Step1Task:
     part: "Partition"
     options: Step1Options
     n_phases: int
+    smoothing_s: float = 0.0
 
     def __call__(self) -> _Step1Result:
         samples, notes, unreadable = self.part.load()
+        window = smoothing_frames(self.smoothing_s, samples.rate_hz)
         keys, subsets = [], []
         for subject, side, k in samples.groups():
             sub = samples.subset(subject, side, k)
@@ -710,9 +718,8 @@ class Step1Task:
             sum_sq_v += float(np.einsum("nd,nd->", fit.V, fit.V))
             inner = sub.interior_mask()
             ident = phase_identifiability(sub.X[inner], sub.U[inner], sub.cycle[inner], spread=spread[key[1]],
-                                          phase=key[2], seed=self.options.seed)
-            theta = np.deg2rad(ident.theta_deg)
-            rows[key] = np.array([np.cos(theta), np.sin(theta)])
+                                          phase=key[2], seed=self.options.seed, window=window)
+            rows[key] = ident.scatter
             identifiable[key] = ident.identifiable
         X = np.concatenate(states)  # pooled order: side, then phase
         share_groups = sorted({(s, side) for s, side, _ in keys})
@@ -731,7 +738,7 @@ class Step1Task:
             curve_moments=_moments(curves),
             start_sum=np.nansum(starts, axis=0),
             start_count=np.sum(~np.isnan(starts), axis=0),
-            constraint_rows=rows,
+            scatters=rows,
             identifiable=identifiable,
             rate_hz=samples.rate_hz,
         )
@@ -827,12 +834,13 @@ class CalibrationTask:
 
 
 def _loso_row(table: CycleTable, group: int, subject_side: tuple[str, str], sigma2: float,
-              rows: dict[int, np.ndarray]) -> dict:
-    """The leave-one-subject-out APD of one group's whole training recording, and its per-phase terms."""
+              scatters: dict[int, np.ndarray]) -> dict:
+    """The leave-one-subject-out APD of one group's whole training recording, its per-phase terms, and its
+    task-variation scatter per phase (``[C_11, C_12, C_22]``, :attr:`PhaseIdentifiability.scatter`)."""
     m = table.group == group
-    phases = sorted(rows)
+    phases = sorted(scatters)
     per_phase = [float(table.sq_sum[m & (table.phase == k)].sum() / (table.count[m & (table.phase == k)].sum()
                                                                       * sigma2)) for k in phases]
     return {"subject": subject_side[0], "side": subject_side[1],
             "apd": float(table.sq_sum[m].sum() / (table.count[m].sum() * sigma2)), "apd_phase": per_phase,
-            "theta_deg": [float(np.mod(np.rad2deg(np.arctan2(rows[k][1], rows[k][0])), 180.0)) for k in phases]}
+            "scatter": [[float(scatters[k][0, 0]), float(scatters[k][0, 1]), float(scatters[k][1, 1])] for k in phases]}

@@ -221,3 +221,24 @@ def subject_partitions(files: list[InputFile], side: str, pipeline: Pipeline) ->
     for item in files:
         by_subject.setdefault(item.subject, []).append(item)
     return [SubjectRecordings(s, tuple(items), side, pipeline) for s, items in sorted(by_subject.items())]
+
+
+def smooth_runs(D: np.ndarray, cycles: np.ndarray, window: int) -> np.ndarray:
+    """Centred moving average of ``D`` over ``window`` samples within each run of one cycle id.
+
+    The runs are the samples of one cycle (one phase of it, in time order); at
+    a run's ends the window shrinks to the samples it has, so nothing is
+    averaged across cycles.  ``window <= 1`` returns ``D`` unchanged.
+    """
+    if window <= 1 or D.shape[0] == 0:
+        return D
+    out = np.empty_like(D)
+    before, after = (int(window) - 1) // 2, int(window) // 2
+    cuts = np.flatnonzero(np.diff(cycles) != 0) + 1
+    for lo, hi in zip(np.r_[0, cuts], np.r_[cuts, D.shape[0]]):
+        n = hi - lo
+        i = np.arange(n)
+        start, stop = np.maximum(i - before, 0), np.minimum(i + after + 1, n)
+        cs = np.concatenate([np.zeros((1, D.shape[1])), np.cumsum(D[lo:hi], axis=0)])
+        out[lo:hi] = (cs[stop] - cs[start]) / (stop - start)[:, None]
+    return out

@@ -590,8 +590,8 @@ def score_subject(model: ReferenceModel, samples: Samples, *, subject: str, side
     ci = bootstrap_ci(apd, sigma2, n_boot=n_boot, seed=seed)
     limit = model.healthy_limit(scored)
     spread = speed_spread(samples.cycle)
-    ident = [phase_identifiability(scored.X[m], scored.U[m], scored.cycle[m], spread=spread, phase=k, seed=seed)
-             for k, m in ((k, scored.phase == k) for k in apd.phases)]
+    ident = [phase_identifiability(scored.X[m], scored.U[m], scored.cycle[m], spread=spread, phase=k, seed=seed,
+                                   window=window) for k, m in ((k, scored.phase == k) for k in apd.phases)]
     baselines = {"linear": template_difference(scored, model.linear_.predict, sigma2, window).value,
                  "rbf": template_difference(scored, model.rbf_.predict, sigma2, window).value}
     if gait is None:

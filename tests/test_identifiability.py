@@ -47,18 +47,26 @@ def test_speed_spread_from_cycle_lengths():
     assert speed_spread(np.zeros(50, int)) == 0.0
 
 
-def test_cohort_constraint_is_sign_free_mean_direction():
+def _scatter(angle_deg, task, noise):
+    a = np.array([np.cos(np.deg2rad(angle_deg)), np.sin(np.deg2rad(angle_deg))])
+    return task * np.outer(a, a) + noise * np.eye(2)
+
+
+def test_cohort_constraint_sums_the_scatters_so_isotropic_noise_drops_out():
     rng = np.random.default_rng(1)
-    ang = np.deg2rad(30 + rng.normal(0, 2, 40))
-    rows = np.column_stack([np.cos(ang), np.sin(ang)]) * rng.choice([-1, 1], 40)[:, None] * rng.uniform(0.5, 2, 40)[:, None]
-    p = cohort_constraint(rows, 1)
-    assert p.theta_deg == pytest.approx(30, abs=1.0)
+    scatters = [_scatter(30 + rng.normal(0, 2), rng.uniform(0.5, 2), rng.uniform(0, 5)) for _ in range(40)]
+    p = cohort_constraint(np.array(scatters), 1)
+    assert p.theta_deg == pytest.approx(30, abs=1.0) and p.n == 40
     assert p.sd_deg == pytest.approx(2, abs=0.7)
+    # a subject with almost no task variation and a lot of noise, in another direction, barely counts
+    # (the mean of unit directions would move 60 deg / 4 = 15 deg toward it)
+    few = [_scatter(30, 1.0, 0.1)] * 3 + [_scatter(90, 0.01, 10.0)]
+    assert cohort_constraint(np.array(few), 2).theta_deg == pytest.approx(30, abs=0.5)
     # N annihilates the row and keeps its orthogonal complement
     np.testing.assert_allclose(p.N @ p.A[0], 0, atol=1e-12)
     np.testing.assert_allclose(np.linalg.matrix_rank(p.N), 1)
     # wrap-around at 0/180 deg
-    q = cohort_constraint(np.array([[np.cos(np.deg2rad(d)), np.sin(np.deg2rad(d))] for d in (178.0, 2.0)]), 1)
+    q = cohort_constraint(np.array([_scatter(178.0, 1.0, 0.0), _scatter(2.0, 1.0, 0.0)]), 1)
     assert min(q.theta_deg, 180 - q.theta_deg) < 1e-6 and q.sd_deg == pytest.approx(np.sqrt(2) * 2, rel=1e-6)
 
 
@@ -73,7 +81,7 @@ def test_projected_difference_removes_the_task_exactly():
 
 
 def test_smooth_runs_is_a_moving_average_within_each_cycle():
-    from gaitcli.apd import smooth_runs
+    from gaitcli.samples import smooth_runs
 
     D = np.array([[1.0, 0.0], [2.0, 0.0], [3.0, 0.0], [10.0, 1.0], [20.0, 1.0]])
     cycles = np.array([0, 0, 0, 1, 1])

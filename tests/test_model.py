@@ -59,9 +59,8 @@ def test_fit_learns_every_subset_and_calibrates(model, cohort):
         pi_minus = model.policy_.without(i)
         sq = []
         for k in (1, 2, 3):
-            theta = np.deg2rad([r["theta_deg"][k - 1] for j, r in enumerate(model.loso_) if j != i])
-            a = np.array([np.cos(theta), np.sin(theta)]).T
-            e = np.linalg.eigh(a.T @ a)[1][:, -1]  # mean direction, sign-free
+            c11, c12, c22 = np.sum([r["scatter"][k - 1] for j, r in enumerate(model.loso_) if j != i], axis=0)
+            e = np.linalg.eigh(np.array([[c11, c12], [c12, c22]]))[1][:, -1]  # the others' summed scatters
             N = np.eye(2) - np.outer(e, e)
             m = own.phase == k
             d = (own.U[m] - pi_minus.predict(own.X[m])) @ N.T
