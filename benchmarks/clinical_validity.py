@@ -286,6 +286,7 @@ def run_reference(ref_policy: str, seed: int, quick: bool, smoothing_s: float = 
                     continue
                 r = score_subject(model, S, subject=leg["subject"], side=leg["side"], n_boot=cfg["n_boot"])
                 row.update(valid_apd=r.apd, valid_thr=r.threshold, valid_label=r.label,
+                           outside=r.cycles_outside_reference,
                            ci=list(r.constraint_ci_deg), ident=list(r.identifiable),
                            linear=r.baselines["linear"], rbf=r.baselines["rbf"], fa_interval=list(r.false_alarm_interval))
                 row["paper_apd"], row["paper_thr"] = (paper.apd(S) if with_paper else float("nan")), paper_thr

@@ -307,6 +307,22 @@ class ReferenceModel:
         """Samples of the APD's moving average at a frame rate (:func:`smoothing_frames`)."""
         return smoothing_frames(self.smoothing_s, rate_hz)
 
+    def cycles_outside(self, samples: Samples) -> int:
+        """Scored cycles longer or shorter than every training cycle (slower or faster than the cohort walked).
+
+        Their matched training cycles are the cohort's slowest or fastest, so
+        the limit of such a recording is that of the nearest training speed.
+        """
+        self.check_is_fitted()
+        _, counts = np.unique(samples.cycle, return_counts=True)
+        counts = counts * (self.cohort_["rate_hz"] / samples.rate_hz
+                           if self.cohort_.get("rate_hz") and samples.rate_hz else 1.0)
+        t = self.loso_cycles_
+        key = t.group * (int(t.cycle.max()) + 1) + t.cycle
+        _, inv = np.unique(key, return_inverse=True)
+        train = np.bincount(inv, weights=t.count)
+        return int(np.sum((counts < train.min()) | (counts > train.max())))
+
     def healthy_limit(self, samples: Samples) -> PredictionLimit:
         """The healthy limit of the APD for a recording like ``samples`` (one subject and side).
 

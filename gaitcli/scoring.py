@@ -260,6 +260,7 @@ FIELDS: dict[str, tuple[Callable[[Any], bool], str]] = {
     "false_alarm_interval": (lambda v: _is_ci(v) and 0 <= v[0] and v[1] <= 1,
                              "[low, high] of the limit's actual false-alarm rate (0..1)"),
     "limit_subjects": (lambda v: _is_count(v) and v >= 2, "the number of training subjects behind the limit (>= 2)"),
+    "cycles_outside_reference": (_is_count, "the number of cycles slower or faster than every training cycle"),
     "constraint_theta_deg": (lambda v: isinstance(v, list) and all(_is_number(x) for x in v),
                              "a list of angles in degrees, one per phase"),
     "constraint_ci_deg": (lambda v: isinstance(v, list) and all(_is_number(x) for x in v),
@@ -336,6 +337,10 @@ class SubjectScore(ScoreRow):
         90 % interval of its actual false-alarm rate (it is estimated from
         ``limit_subjects`` healthy subjects).
     limit_subjects : int
+    cycles_outside_reference : int
+        Scored cycles slower or faster than every training cycle
+        (:meth:`ReferenceModel.cycles_outside`): the limit is then that of the
+        nearest training speed, and may be too low or too high.
     baselines : dict
         Eq. (3) template differences, normalised like the APD.
     constraint_theta_deg : tuple of float
@@ -364,6 +369,7 @@ class SubjectScore(ScoreRow):
     false_alarm_rate: float
     false_alarm_interval: tuple[float, float]
     limit_subjects: int
+    cycles_outside_reference: int
     baselines: dict[str, float]
     constraint_theta_deg: tuple[float, ...]
     constraint_ci_deg: tuple[float, ...]
@@ -378,7 +384,7 @@ class SubjectScore(ScoreRow):
             "apd_phase": list(self.apd_phase), "phases": list(self.phases), "z": self.z, "label": self.label,
             "threshold": self.threshold, "false_alarm_rate": self.false_alarm_rate,
             "false_alarm_interval": list(self.false_alarm_interval), "limit_subjects": self.limit_subjects,
-            "baselines": dict(self.baselines), "constraint_theta_deg": list(self.constraint_theta_deg),
+            "cycles_outside_reference": self.cycles_outside_reference, "baselines": dict(self.baselines), "constraint_theta_deg": list(self.constraint_theta_deg),
             "constraint_ci_deg": list(self.constraint_ci_deg), "identifiable": list(self.identifiable),
             "files": list(self.files), "file_sha256": list(self.file_sha256), "pipeline": self.pipeline,
             "gait": self.gait.to_json(), "model_sha256": self.model_sha256, "version": self.version,
@@ -423,7 +429,8 @@ class SubjectScore(ScoreRow):
             z=float("nan") if row["z"] is None else float(row["z"]), label=row["label"],
             threshold=float(row["threshold"]), false_alarm_rate=float(row["false_alarm_rate"]),
             false_alarm_interval=tuple(float(v) for v in row["false_alarm_interval"]),
-            limit_subjects=row["limit_subjects"], baselines={k: float(v) for k, v in row["baselines"].items()},
+            limit_subjects=row["limit_subjects"], cycles_outside_reference=row["cycles_outside_reference"],
+            baselines={k: float(v) for k, v in row["baselines"].items()},
             constraint_theta_deg=tuple(float(v) for v in row["constraint_theta_deg"]),
             constraint_ci_deg=tuple(float(v) for v in row["constraint_ci_deg"]),
             identifiable=tuple(row["identifiable"]),
@@ -602,7 +609,7 @@ def score_subject(model: ReferenceModel, samples: Samples, *, subject: str, side
         subject=subject, side=side, group=group, n_cycles=apd.n_cycles, n_samples=apd.n_samples, apd=apd.value,
         apd_ci=ci, apd_phase=apd.phase_values, phases=apd.phases, z=limit.z(apd.value), label=limit.label(apd.value),
         threshold=limit.threshold, false_alarm_rate=limit.alpha, false_alarm_interval=limit.fa_interval,
-        limit_subjects=limit.n, baselines=baselines,
+        limit_subjects=limit.n, cycles_outside_reference=model.cycles_outside(scored), baselines=baselines,
         constraint_theta_deg=tuple(model.constraint_[k].theta_deg for k in apd.phases),
         constraint_ci_deg=tuple(r.constraint_ci_deg for r in ident), identifiable=tuple(r.identifiable for r in ident),
         files=tuple(files), file_sha256=tuple(file_sha256), pipeline=model.pipeline.to_dict(), gait=gait,

@@ -110,6 +110,10 @@ def test_save_load_roundtrip_and_byte_identical(model, cohort, tmp_path, monkeyp
     frames = np.unique(every_other.cycle, return_counts=True)[1]
     np.testing.assert_array_equal(seen[0], 2.0 * frames)  # 60 Hz frames in 120 Hz frames
     np.testing.assert_array_equal(seen[1], frames)  # rate unknown: taken as the training rate
+    # cycles slower or faster than every training cycle are counted: the training subject's own are not;
+    # the same cycles played at twice the speed (half the frames at 120 Hz) are all shorter than any
+    assert model.cycles_outside(half) == 0
+    assert model.cycles_outside(dataclasses.replace(every_other, rate_hz=120.0)) == half.n_cycles() == frames.size
     with zipfile.ZipFile(a) as zf:
         assert not any(n.endswith(".pkl") for n in zf.namelist())
         meta = json.loads(zf.read("meta.json"))

@@ -55,6 +55,7 @@ def _assessment(a: Assessment) -> dict:
         "false_alarm_rate": a.score.false_alarm_rate,
         "false_alarm_interval": list(a.score.false_alarm_interval),
         "limit_subjects": a.score.limit_subjects,
+        "cycles_outside_reference": a.score.cycles_outside_reference,
         "baselines": dict(a.score.baselines),
         "n_cycles": a.score.n_cycles,
         "n_samples": a.score.n_samples,

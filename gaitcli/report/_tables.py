@@ -68,11 +68,12 @@ def scores(a: Assessment) -> Table:
         ("False alarms of the limit", f"{100 * a.score.false_alarm_rate:g} % nominal; actual "
                                       f"{_words.ci(100 * a.score.false_alarm_interval[0], 100 * a.score.false_alarm_interval[1])}"
                                       f" % (90 % interval, {a.score.limit_subjects} healthy subjects)"),
+        ("Cycles outside the reference's speeds", f"{a.score.cycles_outside_reference} of {a.score.n_cycles}"),
         ("Result", a.score.label),
         ("Cycles / samples scored", f"{a.score.n_cycles} / {a.score.n_samples}"),
     ]
     rows += [(f"Baseline: {_words.BASELINE_NAMES.get(k, k)}", _words.num(v)) for k, v in sorted(a.score.baselines.items())]
-    keys = ["apd", "apd_ci", "z", "threshold", "false_alarms", "label", "counts"] + [f"baseline_{k}" for k in sorted(a.score.baselines)]
+    keys = ["apd", "apd_ci", "z", "threshold", "false_alarms", "outside_speeds", "label", "counts"] + [f"baseline_{k}" for k in sorted(a.score.baselines)]
     return Table(("Measure", "Value"), tuple(rows), ("measure", "value"), tuple(keys))
 
 

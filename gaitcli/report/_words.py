@@ -37,6 +37,11 @@ Z_EXPLANATION = (
     "the APD lies above (positive) or below (negative) the healthy average of those recordings."
 )
 
+OUTSIDE_SPEEDS = (
+    "{n} of the {total} cycles are slower or faster than every healthy training walk, so the healthy limit is "
+    "that of the nearest training speed and the label is less certain."
+)
+
 BASELINE_EXPLANATION = (
     "For comparison, the average-template differences (the joint-velocity difference from a template "
     "fitted to the healthy cohort: a linear and a radial-basis-function template, normalised like the APD). "
