@@ -316,8 +316,11 @@ def summarise(res: dict) -> list[dict]:
             h = [r for r in scored if not r["pathological"]]
             p = [r for r in scored if r["pathological"] and not r["task_only"]]
             t = [r for r in scored if r["task_only"] and r["pathological"]]
+            # recordings at a cadence outside the reference's: the limit is that of the nearest training speed
+            h_in = [r for r in h if all(min(REF_CADENCES) <= c <= max(REF_CADENCES) for c in r["cadences"])]
             out.append(dict(ref=res["ref"], case=case, method=method, n_healthy=len(h), n_patho=len(p),
                             fa=sum(_abnormal(r, method) for r in h), hits=sum(_abnormal(r, method) for r in p),
+                            n_healthy_in=len(h_in), fa_in=sum(_abnormal(r, method) for r in h_in),
                             n_task=len(t), task_hits=sum(_abnormal(r, method) for r in t),
                             not_assessable=len(na), missing=len(rows) - len(ok),
                             auc_apd=auc([r[f"{method}_apd"] for r in h], [r[f"{method}_apd"] for r in p]),
@@ -343,13 +346,14 @@ def by_group(res: dict) -> list[dict]:
 
 
 def table(summary: list[dict]) -> str:
-    lines = ["| reference | case | method | healthy legs labelled abnormal | pathological legs (policy patterns) "
-             "labelled abnormal | task-only legs labelled abnormal | not assessable | AUC APD | AUC linear | "
-             "AUC RBF |", "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| reference | case | method | healthy legs labelled abnormal | of them at the reference's speeds "
+             "| pathological legs (policy patterns) labelled abnormal | task-only legs labelled abnormal | "
+             "not assessable | AUC APD | AUC linear | AUC RBF |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for s in summary:
         pct = lambda a, n: f"{a}/{n} ({100 * a / n:.0f} %)" if n else "-"
         lines.append(f"| {s['ref']} | {'(a) one trial' if s['case'] == 'a' else '(b) two speeds'} | {s['method']} | "
-                     f"{pct(s['fa'], s['n_healthy'])} | {pct(s['hits'], s['n_patho'])} | "
+                     f"{pct(s['fa'], s['n_healthy'])} | {pct(s['fa_in'], s['n_healthy_in'])} | "
+                     f"{pct(s['hits'], s['n_patho'])} | "
                      f"{pct(s['task_hits'], s['n_task'])} | {s['not_assessable']} | "
                      f"{s['auc_apd']:.3f} | {s['auc_linear']:.3f} | {s['auc_rbf']:.3f} |")
     return "\n".join(lines)

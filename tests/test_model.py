@@ -112,8 +112,10 @@ def test_save_load_roundtrip_and_byte_identical(model, cohort, tmp_path, monkeyp
     np.testing.assert_array_equal(seen[1], frames)  # rate unknown: taken as the training rate
     # cycles slower or faster than every training cycle are counted: the training subject's own are not;
     # the same cycles played at twice the speed (half the frames at 120 Hz) are all shorter than any
-    assert model.cycles_outside(half) == 0
-    assert model.cycles_outside(dataclasses.replace(every_other, rate_hz=120.0)) == half.n_cycles() == frames.size
+    inner = half.interior_samples()  # what scoring compares (the table holds interior samples too)
+    assert model.cycles_outside(inner) == 0
+    fast = dataclasses.replace(inner.select(np.arange(inner.n) % 2 == 0), rate_hz=120.0)
+    assert model.cycles_outside(fast) == half.n_cycles() == frames.size
     with zipfile.ZipFile(a) as zf:
         assert not any(n.endswith(".pkl") for n in zf.namelist())
         meta = json.loads(zf.read("meta.json"))
