@@ -63,6 +63,11 @@ Policy = Callable[[np.ndarray], np.ndarray]
 DECIMALS = 1
 #: Below this difference (deg) the sentence says the patient moves as a healthy walker would.
 SAME_DEG = 1.0
+#: A phase whose personal trajectory goes further than this many RBF widths of ``pi_ref`` from every
+#: centre is *extrapolated* (the policy is used where no training state was): on the simulated runs of
+#: ``benchmarks/personal_validation.py`` every trajectory within 2 deg of the truth stayed within 0.38
+#: widths, and every one that ran away (13-770 deg RMS) went 1.6-98 widths out.
+EXTRAPOLATED_WIDTHS = 1.0
 
 
 def _runs(phase: np.ndarray, cycle: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -173,6 +178,9 @@ class PersonalReference:
         peak knee flexion in swing, end of swing).
     template_rms_deg : tuple of (float, float)
         Per phase, RMS of the patient's curves from the cohort's average curve, deg (contrast).
+    extrapolated : tuple of int
+        Phases whose personal trajectory left the states ``pi_ref`` was learnt on
+        (:data:`EXTRAPOLATED_WIDTHS`); their numbers stay in the row, the sentence leaves them out.
     curve_deg : ndarray (P, 2)
         Mean personal healthy hip and knee flexion over the normalised cycle.
     """
@@ -183,29 +191,41 @@ class PersonalReference:
     end_diff_deg: tuple[tuple[float, float], ...]
     template_rms_deg: tuple[tuple[float, float], ...]
     curve_deg: np.ndarray
+    extrapolated: tuple[int, ...] = ()
 
-    def largest(self) -> tuple[int, int]:
-        """(phase index, joint index) of the largest rounded RMS difference."""
+    def largest(self) -> tuple[int, int] | None:
+        """(phase index, joint index) of the largest rounded RMS difference outside the extrapolated phases."""
         rms = np.round(np.asarray(self.rms_deg, float), DECIMALS)
+        rms[[k in self.extrapolated for k in self.phases]] = -1.0
+        if rms.max() < 0:
+            return None
         i, j = np.unravel_index(int(np.argmax(rms)), rms.shape)
         return int(i), int(j)
 
     def sentence(self) -> str:
         """The plain-words summary of the largest difference; its numbers are the rounded values of the row."""
-        i, j = self.largest()
+        best = self.largest()
+        if best is None:
+            return ("In every phase the personal healthy trajectory leaves the postures the healthy reference was "
+                    "learnt on, so no difference is given in words; record the healthy reference over a wider "
+                    "range of walking.")
+        i, j = best
+        left_out = "".join(f"; phase {k} left out: outside the postures of the healthy reference"
+                           for k in self.extrapolated)
         joint = ("hip", "knee")[j]
         rms = round(float(self.rms_deg[i][j]), DECIMALS)
         mean = round(float(self.mean_diff_deg[i][j]), DECIMALS)
         if rms < SAME_DEG:
             return ("In every phase hip and knee move within "
-                    f"{SAME_DEG:.{DECIMALS}f} deg RMS of how a healthy walker would at this speed and step.")
+                    f"{SAME_DEG:.{DECIMALS}f} deg RMS of how a healthy walker would at this speed and step"
+                    f"{left_out}.")
         how = (f"{abs(mean):.{DECIMALS}f} deg {'more' if mean > 0 else 'less'} flexed on average"
                if abs(mean) >= SAME_DEG else "as flexed on average but with a different shape")
         end = round(float(self.end_diff_deg[i][j]), DECIMALS)
         at_end = (f"{abs(end):.{DECIMALS}f} deg {'more' if end > 0 else 'less'} flexed at the end of the phase"
                   if abs(end) >= SAME_DEG else "about as flexed at the end of the phase")
         return (f"In phase {self.phases[i]} the {joint} is {how} than a healthy walker's would be at this speed "
-                f"and step, and {at_end} ({rms:.{DECIMALS}f} deg RMS difference).")
+                f"and step, and {at_end} ({rms:.{DECIMALS}f} deg RMS difference{left_out}).")
 
     def to_json(self) -> dict:
         def pairs(v):
@@ -218,6 +238,7 @@ class PersonalReference:
             "end_diff_deg": pairs(self.end_diff_deg),
             "template_rms_deg": pairs(self.template_rms_deg),
             "curve_deg": [[round(float(v), 3) for v in self.curve_deg[:, j]] for j in range(2)],
+            "extrapolated": list(self.extrapolated),
             "sentence": self.sentence(),
         }
 
@@ -236,14 +257,15 @@ class PersonalReference:
         if curve.ndim != 2 or curve.shape[1] != 2:
             raise ValueError("curve_deg must be [hip values, knee values]")
         out = cls(tuple(int(p) for p in d["phases"]), pairs("rms_deg"), pairs("mean_diff_deg"),
-                  pairs("end_diff_deg"), pairs("template_rms_deg"), curve)
+                  pairs("end_diff_deg"), pairs("template_rms_deg"), curve,
+                  tuple(int(p) for p in d.get("extrapolated", [])))
         if d.get("sentence", out.sentence()) != out.sentence():
             raise ValueError("sentence does not match the numbers of the block")
         return out
 
 
 def personal_reference(samples: Samples, constraints: dict, policy: Policy, template: np.ndarray, rate_hz: float,
-                       n_points: int = 101) -> tuple[PersonalReference, np.ndarray]:
+                       n_points: int = 101, basis=None) -> tuple[PersonalReference, np.ndarray]:
     """The personal reference of one subject and side (module docstring).
 
     Parameters
@@ -258,6 +280,9 @@ def personal_reference(samples: Samples, constraints: dict, policy: Policy, temp
         The cohort's mean hip/knee curve (``ReferenceModel.curves_["mean"]``).
     rate_hz : float
         Frame rate of the recordings.
+    basis : RBFBasis, optional
+        ``pi_ref``'s basis (``model.policy_.basis_``): phases whose trajectory goes
+        further than :data:`EXTRAPOLATED_WIDTHS` from its centres are flagged.
 
     Returns
     -------
@@ -279,8 +304,16 @@ def personal_reference(samples: Samples, constraints: dict, policy: Policy, temp
         phases, _per_phase_rms(diff, samples.phase, phases),
         tuple(tuple(float(v) for v in diff[samples.phase == k].mean(axis=0)) for k in phases),
         tuple(tuple(float(v) for v in diff[last & (samples.phase == k)].mean(axis=0)) for k in phases),
-        template_rms(own, starts, np.asarray(template, float)), mine.mean(axis=0))
+        template_rms(own, starts, np.asarray(template, float)), mine.mean(axis=0),
+        () if basis is None else _extrapolated(Xp, samples.phase, phases, basis))
     return ref, Xp
+
+
+def _extrapolated(Xp: np.ndarray, phase: np.ndarray, phases: tuple[int, ...], basis) -> tuple[int, ...]:
+    """Phases whose states go further than :data:`EXTRAPOLATED_WIDTHS` RBF widths from every centre."""
+    d2 = ((Xp[:, None, :] - np.asarray(basis.centres)[None]) ** 2).sum(axis=-1).min(axis=1)
+    far = np.sqrt(d2 / basis.sigma2) > EXTRAPOLATED_WIDTHS
+    return tuple(k for k in phases if far[phase == k].any())
 
 
 #: Columns of ``gait personal``: one row per frame of an accepted cycle.

@@ -615,7 +615,8 @@ def score_subject(model: ReferenceModel, samples: Samples, *, subject: str, side
         files=tuple(files), file_sha256=tuple(file_sha256), pipeline=model.pipeline.to_dict(), gait=gait,
         model_sha256=model_sha256,
         personal=None if rate_hz is None else personal_reference(samples, model.constraint_, model.policy_.predict,
-                                                                 np.asarray(model.curves_["mean"]), rate_hz)[0],
+                                                                 np.asarray(model.curves_["mean"]), rate_hz,
+                                                                 basis=model.policy_.basis_)[0],
     )
 
 

@@ -138,6 +138,10 @@ def test_sentence_says_the_largest_difference_with_the_rounded_numbers():
                             "difference).")
     back = PersonalReference.from_json(json.loads(json.dumps(b.to_json())))
     assert back.sentence() == b.sentence() and back.rms_deg[1] == (3.0, 18.3)
+    out = _block(extrapolated=(2,))
+    assert out.sentence().startswith("In phase 1 the hip") and "phase 2 left out: outside the postures" in out.sentence()
+    assert PersonalReference.from_json(json.loads(json.dumps(out.to_json()))).extrapolated == (2,)
+    assert "no difference is given in words" in _block(extrapolated=(1, 2, 3)).sentence()
     small = _block(rms_deg=((1.04, 0.3), (0.2, 0.1), (0.5, 0.2)))
     assert small.sentence() == ("In phase 1 the hip is as flexed on average but with a different shape than a "
                                 "healthy walker's would be at this speed and step, and 2.0 deg less flexed at the end "
@@ -148,6 +152,17 @@ def test_sentence_says_the_largest_difference_with_the_rounded_numbers():
         PersonalReference.from_json(tampered)
     with pytest.raises(ValueError, match="rms_deg"):
         PersonalReference.from_json(b.to_json() | {"rms_deg": [[1, 2]]})
+
+
+def test_a_phase_is_extrapolated_when_its_trajectory_leaves_the_policy_basis():
+    from gaitcli.personal import _extrapolated
+    from gaitcli.rbf import RBFBasis
+
+    basis = RBFBasis(np.array([[0.0, 0.0], [1.0, 0.0]]), 0.04)  # width 0.2
+    Xp = np.array([[0.1, 0.1], [0.9, -0.15], [1.0, 0.25], [0.5, 0.0]])
+    phase = np.array([1, 1, 2, 3])
+    # distances in widths: 0.71, 0.90 (phase 1, within 1); 1.25 (phase 2, out); 2.5 (phase 3, out)
+    assert _extrapolated(Xp, phase, (1, 2, 3), basis) == (2, 3)
 
 
 # --------------------------------------------------------------------------- simulated subjects

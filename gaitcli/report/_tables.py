@@ -156,14 +156,14 @@ def personal(a: Assessment) -> Table:
 
     rows = tuple(
         (str(k), deg(r[0]), deg(r[1]), f"{m[0]:+.1f}", f"{m[1]:+.1f}", f"{e[0]:+.1f}", f"{e[1]:+.1f}", deg(t[0]),
-         deg(t[1]))
+         deg(t[1]), "extrapolated" if k in p.extrapolated else "within")
         for k, r, m, e, t in zip(p.phases, p.rms_deg, p.mean_diff_deg, p.end_diff_deg, p.template_rms_deg)
     )
     return Table(("Phase", "Hip RMS (deg)", "Knee RMS (deg)", "Hip mean (deg)", "Knee mean (deg)",
                   "Hip at phase end (deg)", "Knee at phase end (deg)", "Hip RMS vs cohort mean (deg)",
-                  "Knee RMS vs cohort mean (deg)"), rows,
+                  "Knee RMS vs cohort mean (deg)", "Postures of the reference"), rows,
                  ("phase", "hip_rms", "knee_rms", "hip_mean", "knee_mean", "hip_end", "knee_end", "hip_template",
-                  "knee_template"))
+                  "knee_template", "coverage"))
 
 
 PERSONAL_NOTE = ("Personal healthy reference: this person's own task (speed and step, the task-space part of their "
