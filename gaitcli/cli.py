@@ -799,7 +799,7 @@ def score(
     fmt: Annotated[Optional[ScoreFormat], typer.Option("--format", help="table (default on a terminal), json (JSON lines, default in a pipe) or csv.")] = None,
     out: Out = None,
     side: Annotated[Optional[Side], typer.Option("--side", help="Leg(s) to score; must be among the model's (default: the model's).")] = None,
-    seed: Annotated[int, typer.Option("--seed", callback=in_range(0, MAX_SEED), help="Seed of Step 1 and the bootstrap, 0 to 2^32-1.")] = 0,
+    seed: Annotated[int, typer.Option("--seed", callback=in_range(0, MAX_SEED), help="Seed of the bootstrap and the identifiability measure, 0 to 2^32-1.")] = 0,
     events: Annotated[Optional[str], typer.Option("--events", help="Only to confirm: scoring uses the model's event detector; a different value is refused.")] = None,
     event_offset: Annotated[Optional[int], typer.Option("--event-offset", help="Only to confirm the model's event offset (frames).")] = None,
     event_calibration: Annotated[Optional[Path], typer.Option("--event-calibration", help="Only to confirm the model's event calibration (a different one is refused).")] = None,
@@ -811,13 +811,16 @@ def score(
     jobs: JobsOpt = 0,
     scheduler: SchedulerOpt = None,
 ) -> None:
-    """Score subjects against a reference model by the approximate policy difference (APD, Algorithm 2).
+    """Score subjects against a reference model by the approximate policy difference (APD, Eq. 11).
 
-    For each phase the subject's nullspace component is learnt (Eq. 5), the
-    constraint estimated (Eq. 10) and the APD computed (Eq. 11), with a
+    For each phase the difference between the subject's motion and the
+    healthy reference policy is taken in the nullspace of the healthy
+    cohort's constraint (valid for one walking speed and few cycles), with a
     bootstrap interval over cycles, a z value and a normal/abnormal label
-    against the model's healthy calibration, and the average-template
-    baselines for comparison.  The recordings are analysed with the
+    against the healthy limit of a recording like this one (a 5 % prediction
+    limit from the training subjects, cut to its cycles and speed), whether
+    the subject's own data identify each constraint, and the
+    average-template baselines for comparison.  The recordings are analysed with the
     settings stored in the model (events, phases, filter); each row records
     them, with the curves and parameters the report shows.
 
@@ -1009,7 +1012,7 @@ def live(
     rate: Annotated[Optional[float], typer.Option("--rate", callback=in_range(0, 10000, unit="Hz", open_lo=True), help="Stream rate in Hz (default: from the time codes).")] = None,
     duration: Annotated[Optional[float], typer.Option("--duration", callback=in_range(0, 86400, unit="s", open_lo=True), help="End after this many seconds.")] = None,
     idle_timeout: Annotated[Optional[float], typer.Option("--idle-timeout", callback=in_range(0, 86400, unit="s", open_lo=True), help="End after this many seconds without datagrams (counted from the first one).")] = None,
-    seed: Annotated[int, typer.Option("--seed", callback=in_range(0, MAX_SEED), help="Seed of Step 1 and the bootstrap.")] = 0,
+    seed: Annotated[int, typer.Option("--seed", callback=in_range(0, MAX_SEED), help="Seed of the bootstrap and the identifiability measure.")] = 0,
     max_interpolated: Annotated[float, typer.Option("--max-interpolated", callback=in_range(0, 1), help="A cycle with a larger share of frames whose joint angles were interpolated over lost datagrams is not assessable.")] = 0.5,
     every_cycle: Annotated[bool, typer.Option("--every-cycle", help="Score every cycle before reading on (deterministic rows; falls behind when scoring is slower than walking).")] = False,
 ) -> None:
