@@ -227,12 +227,13 @@ def test_ctrl_c_ends_with_a_summary_and_a_complete_record(setup, tmp_path):
     sender = None
     try:
         assert "listening" in live.stderr.readline()
-        sender = subprocess.Popen([sys.executable, "-m", "gaitcli", "stream", str(path), "--to", f"127.0.0.1:{port}"],
-                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+        # half speed (about 18 s for the trial), so Ctrl-C lands mid-stream even on a loaded machine
+        sender = subprocess.Popen([sys.executable, "-m", "gaitcli", "stream", str(path), "--to", f"127.0.0.1:{port}",
+                                   "--speed", "0.5"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline:
             spools = list(record.parent.glob(".s.mvnx.*.spool"))
-            if spools and spools[0].stat().st_size > 200_000:  # a few seconds of frames
+            if spools and spools[0].stat().st_size > 100_000:  # a second or two of frames
                 break
             time.sleep(0.2)
         live.send_signal(signal.SIGINT)
