@@ -200,8 +200,9 @@ class CohortConstraint:
     ----------
     phase : int
     A : ndarray (1, 2)
-        Mean constraint row: the major eigenvector of ``sum_i a_i a_i^T`` over
-        the training subjects' unit rows (sign-free, like ``N``).
+        The cohort's constraint row: the major eigenvector of the training
+        subjects' summed task-variation scatters (:func:`cohort_constraint`;
+        sign-free, like ``N``).
     theta_deg : float
         Its angle (Eq. 10 convention), degrees in [0, 180).
     sd_deg : float
