@@ -126,6 +126,10 @@ def run_session(session: LiveSession, sock: socket.socket, *, emit: Callable[[di
     (``time.perf_counter``) of the datagram that completed it.  The session is
     finished (last cycles analysed) before returning.
     """
+    main = threading.current_thread() is threading.main_thread()
+    # Ctrl-C (SIGINT) ends the session cleanly even when the process was started with SIGINT ignored, as a
+    # background job of a non-interactive shell (`gait live ... &` in a script) is
+    default_int = signal.signal(signal.SIGINT, signal.default_int_handler) if main else None
     inbox: queue.Queue = queue.Queue(maxsize=max_queue)
     stop = threading.Event()
     overflow = [0]
@@ -167,7 +171,8 @@ def run_session(session: LiveSession, sock: socket.socket, *, emit: Callable[[di
     except KeyboardInterrupt:
         interrupted = True
     finally:
-        previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if threading.current_thread() is threading.main_thread() else None
+        if main:  # a second Ctrl-C must not cut the cleanup short
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
         try:
             stop.set()
             thread.join()
@@ -186,8 +191,8 @@ def run_session(session: LiveSession, sock: socket.socket, *, emit: Callable[[di
                 live.update(render(session))
                 live.stop()
         finally:
-            if previous is not None:
-                signal.signal(signal.SIGINT, previous)
+            if main:
+                signal.signal(signal.SIGINT, default_int)
     return interrupted
 
 
