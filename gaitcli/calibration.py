@@ -143,7 +143,7 @@ class CycleTable:
         Samples of the cycle in the phase.
     sq_sum : ndarray (m,)
         Sum over those samples of the squared difference (e.g.
-        :func:`gaitcli.identifiability.projected_difference`, LOSO policy).
+        :func:`gaitcli.apd.projected_difference`, LOSO policy).
     """
 
     group: np.ndarray
@@ -159,6 +159,21 @@ class CycleTable:
     def from_array(cls, a: np.ndarray) -> "CycleTable":
         a = np.asarray(a, float).reshape(-1, 5)
         return cls(a[:, 0].astype(int), a[:, 1].astype(int), a[:, 2].astype(int), a[:, 3].astype(int), a[:, 4])
+
+    def durations(self, rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Samples per cycle (all phases) of the rows selected (default: all), and each row's cycle index.
+
+        Returns
+        -------
+        durations : ndarray (c,)
+            One per distinct (group, cycle) among the rows.
+        index : ndarray of int (number of rows,)
+            Position of each row's cycle in ``durations``.
+        """
+        rows = np.ones(self.group.size, bool) if rows is None else rows
+        key = self.group[rows] * (int(self.cycle.max()) + 1) + self.cycle[rows]
+        _, index = np.unique(key, return_inverse=True)
+        return np.bincount(index, weights=self.count[rows]), index
 
 
 def _matched_cycles(train: np.ndarray, scored: np.ndarray) -> np.ndarray:
@@ -182,7 +197,7 @@ def _matched_cycles(train: np.ndarray, scored: np.ndarray) -> np.ndarray:
 
 
 def matched_reference(table: CycleTable, durations: np.ndarray, phase_weights: dict[int, float],
-                      sigma2: float = 1.0) -> tuple[np.ndarray, int]:
+                      sigma2: float = 1.0) -> np.ndarray:
     """Leave-one-subject-out APDs of training subjects cut to recordings like the scored one.
 
     For every training group (subject-side) one pseudo-recording: its cycles
@@ -204,16 +219,14 @@ def matched_reference(table: CycleTable, durations: np.ndarray, phase_weights: d
 
     Returns
     -------
-    values : ndarray
-        One APD per group.
-    n_groups : int
+    ndarray
+        One APD per group, in the order of ``np.unique(table.group)``.
     """
     groups = np.unique(table.group)
     values = []
     for g in groups:
         rows = table.group == g
-        _, inv = np.unique(table.cycle[rows], return_inverse=True)
-        dur = np.bincount(inv, weights=table.count[rows])
+        dur, inv = table.durations(rows)
         pick = _matched_cycles(dur, np.asarray(durations, float))
         mult = np.bincount(pick, minlength=dur.size)[inv]  # a reused cycle counts twice
         total = 0.0
@@ -222,4 +235,4 @@ def matched_reference(table: CycleTable, durations: np.ndarray, phase_weights: d
             cnt = (mult[m] * table.count[rows][m]).sum()
             total += w * ((mult[m] * table.sq_sum[rows][m]).sum() / (cnt * sigma2) if cnt else np.nan)
         values.append(total)
-    return np.asarray(values, float), int(groups.size)
+    return np.asarray(values, float)

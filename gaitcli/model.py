@@ -314,14 +314,16 @@ class ReferenceModel:
         the limit of such a recording is that of the nearest training speed.
         """
         self.check_is_fitted()
-        _, counts = np.unique(samples.cycle, return_counts=True)
-        counts = counts * (self.cohort_["rate_hz"] / samples.rate_hz
-                           if self.cohort_.get("rate_hz") and samples.rate_hz else 1.0)
-        t = self.loso_cycles_
-        key = t.group * (int(t.cycle.max()) + 1) + t.cycle
-        _, inv = np.unique(key, return_inverse=True)
-        train = np.bincount(inv, weights=t.count)
+        counts = self._durations(samples)
+        train, _ = self.loso_cycles_.durations()
         return int(np.sum((counts < train.min()) | (counts > train.max())))
+
+    def _durations(self, samples: Samples) -> np.ndarray:
+        """Samples per cycle of ``samples``, in frames at the training rate when both rates are known."""
+        _, counts = np.unique(samples.cycle, return_counts=True)
+        if self.cohort_.get("rate_hz") and samples.rate_hz:
+            return counts * (self.cohort_["rate_hz"] / samples.rate_hz)
+        return counts
 
     def healthy_limit(self, samples: Samples) -> PredictionLimit:
         """The healthy limit of the APD for a recording like ``samples`` (one subject and side).
@@ -338,11 +340,8 @@ class ReferenceModel:
         rate is converted when both rates are known).
         """
         self.check_is_fitted()
-        _, counts = np.unique(samples.cycle, return_counts=True)
-        if self.cohort_.get("rate_hz") and samples.rate_hz:
-            counts = counts * (self.cohort_["rate_hz"] / samples.rate_hz)
         weights = {k: float(np.mean(samples.phase == k)) for k in sorted(int(k) for k in np.unique(samples.phase))}
-        values, _ = matched_reference(self.loso_cycles_, counts, weights, self.sigma2_ref_)
+        values = matched_reference(self.loso_cycles_, self._durations(samples), weights, self.sigma2_ref_)
         ok = np.isfinite(values) & (values > 0)
         groups = np.unique(self.loso_cycles_.group)[ok]
         return prediction_limit(values[ok], alpha=self.alpha, n=len({self.loso_[g]["subject"] for g in groups}))

@@ -66,14 +66,14 @@ def test_matched_reference_matches_the_scored_cycles_by_duration():
     tab = _table()
     w = {1: 0.5, 2: 0.5}
     # one speed, two 20-sample cycles: group 0 gives its cycles 2, 3; group 1 (only 10-sample cycles) 0, 1
-    vals, n = matched_reference(tab, np.array([20, 20]), w)
-    assert n == 2
+    vals = matched_reference(tab, np.array([20, 20]), w)
+    assert vals.size == 2  # one per group
     np.testing.assert_allclose(vals, [1.5 * np.mean([3, 4]), 1.5 * np.mean([2, 3])])
     # two speeds 10 + 20 samples: group 0 gives cycles 2 (20) and 0 (10), weighted by their samples
-    vals, _ = matched_reference(tab, np.array([10, 20]), w, sigma2=2.0)
+    vals = matched_reference(tab, np.array([10, 20]), w, sigma2=2.0)
     np.testing.assert_allclose(vals[0], 1.5 * np.average([1, 3], weights=[10, 20]) / 2.0)
     # more scored cycles than a group has: cycles are reused (each counted as often as matched)
-    vals, _ = matched_reference(tab, np.full(6, 10), w)
+    vals = matched_reference(tab, np.full(6, 10), w)
     np.testing.assert_allclose(vals[1], 1.5 * np.average([2, 3, 4, 5], weights=[2, 2, 1, 1]))
 
 
