@@ -95,11 +95,12 @@ class ReferenceModel:
         Eq. (3) baselines.
     constraint_ : dict of int to CohortConstraint
         The cohort's constraint of each phase (scoring's ``N_k``, Eq. 11),
-        from the task directions of the training subjects' data.
+        from the training subjects' task-variation scatters (:func:`gaitcli.identifiability.cohort_constraint`).
     loso_ : list of dict
         Per (subject, side), in group order: the leave-one-subject-out APD of
         its whole training recording (policy and cohort constraint learnt
-        without it), per-phase terms, and its task direction per phase.
+        without it), per-phase terms, its task-variation scatter and whether
+        its own data identify each phase's constraint.
     loso_cycles_ : CycleTable
         The same terms per cycle and phase, from which scoring builds
         training recordings like the scored one (:func:`gaitcli.calibration.matched_reference`).
@@ -170,7 +171,7 @@ class ReferenceModel:
            against Step 2 re-solved without its own share
            (:meth:`NullspacePolicy.without`; the Step-1 fits of the other
            subjects are not repeated) and the cohort constraint without its
-           own task direction, plus its share of ``sigma^2_ref``.
+           own scatter, plus its share of ``sigma^2_ref``.
 
         Results are reduced in subject order, so the model does not depend on
         the backend or the number of workers.
@@ -239,19 +240,21 @@ class ReferenceModel:
             basis, sum(s.PP for s in shares), sum(s.PU for s in shares))
         self.timings_["step2"] = clock() - t0
         t0 = clock()
-        # the cohort constraint of each phase, from every (subject, side)'s task direction
+        # the cohort constraint of each phase, from every (subject, side)'s task-variation scatter
         phases = sorted({k for _, _, k in self.components_})
         scatters = {key: r.scatters[key] for r in step1 for key in r.scatters}
-        self.constraint_ = {k: cohort_constraint(np.array([c for key, c in sorted(scatters.items()) if key[2] == k]),
-                                                 k) for k in phases}
+
+        def constraint(k: int, without: tuple[str, str] | None = None) -> CohortConstraint:
+            return cohort_constraint(np.array([c for key, c in sorted(scatters.items())
+                                               if key[2] == k and key[:2] != without]), k)
+
+        self.constraint_ = {k: constraint(k) for k in phases}
         # leave-one-subject-out: each (subject, side) scored as a new subject would be, per cycle, against
         # Step 2 re-solved without its share and the cohort constraint without its scatter
         index = {g: i for i, g in enumerate(groups)}
         tasks = [CalibrationTask(p, r.groups, self.policy_.predictor(), self.smoothing_frames(r.rate_hz),
                                  [self.policy_.without(index[g]) for g in r.groups],
-                                 [{k: cohort_constraint(np.array([c for key, c in sorted(scatters.items())
-                                                                  if key[2] == k and key[:2] != g]), k).N
-                                   for k in phases} for g in r.groups], r.components)
+                                 [{k: constraint(k, without=g).N for k in phases} for g in r.groups], r.components)
                  for p, r in zip(parts, step1)]
         calib = parallel_map(call, tasks, backend, progress, [f"calibration {s}" for s in names])
         # sigma^2_ref: total population variance of pi_ref over all training states
@@ -695,7 +698,7 @@ class _Step1Result:
 class Step1Task:
     """Worker: Step 1 (Eq. 5) for every side and phase of one subject, and its summaries.
 
-    Also each (side, phase)'s task direction (:func:`gaitcli.identifiability.phase_identifiability`),
+    Also each (side, phase)'s task-variation scatter (:func:`gaitcli.identifiability.phase_identifiability`),
     the subject's share of the cohort constraint, and whether the subject's
     own data identify it (several speeds).
 
@@ -724,7 +727,7 @@ class Step1Task:
         if not keys:
             return _Step1Result(self.part.subject, notes, unreadable, [], [], {}, 0, 0.0, np.empty((0, 2)), (),
                                 np.empty(0), np.empty(0))
-        components, states, sum_sq_v, rows, identifiable = {}, [], 0.0, {}, {}
+        components, states, sum_sq_v, scatters, identifiable = {}, [], 0.0, {}, {}
         spread = {side: speed_spread(samples.cycle[samples.side == side]) for side in np.unique(samples.side)}
         for key, sub in zip(keys, subsets):
             (fit,) = fit_phases(sub, self.options)
@@ -734,7 +737,7 @@ class Step1Task:
             inner = sub.interior_mask()
             ident = phase_identifiability(sub.X[inner], sub.U[inner], sub.cycle[inner], spread=spread[key[1]],
                                           phase=key[2], seed=self.options.seed, window=window)
-            rows[key] = ident.scatter
+            scatters[key] = ident.scatter
             identifiable[key] = ident.identifiable
         X = np.concatenate(states)  # pooled order: side, then phase
         share_groups = sorted({(s, side) for s, side, _ in keys})
@@ -753,7 +756,7 @@ class Step1Task:
             curve_moments=_moments(curves),
             start_sum=np.nansum(starts, axis=0),
             start_count=np.sum(~np.isnan(starts), axis=0),
-            scatters=rows,
+            scatters=scatters,
             identifiable=identifiable,
             rate_hz=samples.rate_hz,
         )
@@ -816,7 +819,7 @@ class CalibrationTask:
     minus : list of NullspacePolicy
         Per group, Step 2 re-solved without that group's share.
     constraints : list of dict of int to ndarray (2, 2)
-        Per group, the cohort's ``N_k`` per phase without that group's task direction.
+        Per group, the cohort's ``N_k`` per phase without that group's scatter.
     components : dict
         The subject's Step-1 components (their states are its Step-2 training states).
     """
