@@ -676,11 +676,11 @@ class ScoreTask:
 
     def __call__(self) -> SubjectScore:
         files = self.files
-        rates = {lc.leg.rate_hz for lc in self.legs if lc.phased}  # issue #22: one frame rate, else no personal
-        return score_subject(self.model, collect_samples(self.legs), subject=self.subject, side=self.side,
+        samples = collect_samples(self.legs)  # its rate_hz: the legs' one frame rate, else None (no personal)
+        return score_subject(self.model, samples, subject=self.subject, side=self.side,
                              group=self.group, gait=self.gait(), files=files,
                              file_sha256=tuple(sha256_file(f) for f in files), model_sha256=self.model_sha256,
-                             seed=self.seed, rate_hz=rates.pop() if len(rates) == 1 else None)
+                             seed=self.seed, rate_hz=samples.rate_hz)
 
 
 @dataclass(frozen=True, eq=False)

@@ -587,8 +587,21 @@ def error_table(legs: Iterable[LegKinematics], detector, *, reference: str | Non
     return {key: ErrorStats.of(v) for key, v in errors.items()}
 
 
+class _Wrapper:
+    """Name and availability of the wrapped ``detector`` (:class:`OffsetEvents`, :class:`CalibratedEvents`)."""
+
+    detector: Any
+
+    @property
+    def name(self) -> str:
+        return self.detector.name
+
+    def available(self, leg: LegKinematics) -> bool:
+        return self.detector.available(leg)
+
+
 @dataclass(frozen=True)
-class OffsetEvents:
+class OffsetEvents(_Wrapper):
     """A detector whose events are shifted by calibrated offsets (rounded to the nearest frame).
 
     Parameters
@@ -601,13 +614,6 @@ class OffsetEvents:
 
     detector: object
     offsets: Mapping[str, EventOffset]
-
-    @property
-    def name(self) -> str:
-        return self.detector.name
-
-    def available(self, leg: LegKinematics) -> bool:
-        return self.detector.available(leg)
 
     def detect(self, leg: LegKinematics) -> GaitEvents:
         events = self.detector.detect(leg)
@@ -625,7 +631,7 @@ class OffsetEvents:
 
 
 @dataclass(frozen=True)
-class CalibratedEvents:
+class CalibratedEvents(_Wrapper):
     """A kinematic detector corrected by its :class:`EventCalibration` (what ``--event-calibration`` gives).
 
     Parameters
@@ -648,13 +654,6 @@ class CalibratedEvents:
         if self.detector.name != self.calibration.detector or params != dict(self.calibration.params):
             given = _spec_text(self.detector.name, params)
             raise ValueError(f"the calibration is of {self.calibration.spec}, not of {given}")
-
-    @property
-    def name(self) -> str:
-        return self.detector.name
-
-    def available(self, leg: LegKinematics) -> bool:
-        return self.detector.available(leg)
 
     def detect(self, leg: LegKinematics) -> GaitEvents:
         return OffsetEvents(self.detector, self.calibration.offsets).detect(leg)
