@@ -25,7 +25,9 @@ Both legs of every subject are scored against the left-leg model: (a) from the f
 * ``paper`` (with ``--paper``): Algorithm 2 on every phase (Step 1 + Eq. 10), limit ``exp(mean + 2 SD)`` of the LOSO APDs
   of whole training recordings (gaitcli before issue #18);
 * ``valid``: :func:`gaitcli.scoring.score_subject` (the cohort constraint in every phase, a 5 %
-  prediction limit from training subjects cut to the recording's cycles and speeds);
+  prediction limit from training subjects cut to the recording's cycles and speeds; cycles slower or
+  faster than every training cycle left out, and the leg not assessable when fewer than 3 per phase
+  remain: :func:`gaitcli.scoring.assessment_problem`);
 * ROC AUC of the APD (of ``valid``) against the linear and RBF template differences.
 """
 
@@ -59,7 +61,7 @@ from gaitcli.learning import Step1Options
 from gaitcli.model import ReferenceModel
 from gaitcli.pipeline import Pipeline
 from gaitcli.samples import Samples, collect_samples
-from gaitcli.scoring import score_subject
+from gaitcli.scoring import assessment_problem, score_subject
 from gaitcli.sim_patterns import Pattern
 from gaitcli.simulate import (
     DESIGN,
@@ -280,8 +282,9 @@ def run_reference(ref_policy: str, seed: int, quick: bool, smoothing_s: float = 
                     continue
                 row["n_cycles"] = S.n_cycles()
                 row["spread"] = speed_spread(S.cycle)
-                if min(len(set(S.cycle[S.phase == k])) for k in (1, 2, 3)) < 3:
-                    row["valid_label"] = "not assessable"
+                problem = assessment_problem(model, S)
+                if problem:
+                    row["valid_label"], row["reason"] = "not assessable", problem[0]
                     rows.append(row)
                     continue
                 r = score_subject(model, S, subject=leg["subject"], side=leg["side"], n_boot=cfg["n_boot"])
@@ -322,7 +325,9 @@ def summarise(res: dict) -> list[dict]:
                             fa=sum(_abnormal(r, method) for r in h), hits=sum(_abnormal(r, method) for r in p),
                             n_healthy_in=len(h_in), fa_in=sum(_abnormal(r, method) for r in h_in),
                             n_task=len(t), task_hits=sum(_abnormal(r, method) for r in t),
-                            not_assessable=len(na), missing=len(rows) - len(ok),
+                            not_assessable=len(na), na_healthy=sum(not r["pathological"] for r in na),
+                            na_patho=sum(r["pathological"] and not r["task_only"] for r in na),
+                            missing=len(rows) - len(ok),
                             auc_apd=auc([r[f"{method}_apd"] for r in h], [r[f"{method}_apd"] for r in p]),
                             auc_linear=auc([r["linear"] for r in h], [r["linear"] for r in p]),
                             auc_rbf=auc([r["rbf"] for r in h], [r["rbf"] for r in p])))
@@ -348,13 +353,13 @@ def by_group(res: dict) -> list[dict]:
 def table(summary: list[dict]) -> str:
     lines = ["| reference | case | method | healthy legs labelled abnormal | of them at the reference's speeds "
              "| pathological legs (policy patterns) labelled abnormal | task-only legs labelled abnormal | "
-             "not assessable | AUC APD | AUC linear | AUC RBF |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "not assessable (healthy / pathological legs) | AUC APD | AUC linear | AUC RBF |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for s in summary:
         pct = lambda a, n: f"{a}/{n} ({100 * a / n:.0f} %)" if n else "-"
         lines.append(f"| {s['ref']} | {'(a) one trial' if s['case'] == 'a' else '(b) two speeds'} | {s['method']} | "
                      f"{pct(s['fa'], s['n_healthy'])} | {pct(s['fa_in'], s['n_healthy_in'])} | "
                      f"{pct(s['hits'], s['n_patho'])} | "
-                     f"{pct(s['task_hits'], s['n_task'])} | {s['not_assessable']} | "
+                     f"{pct(s['task_hits'], s['n_task'])} | {s['na_healthy']} / {s['na_patho']} | "
                      f"{s['auc_apd']:.3f} | {s['auc_linear']:.3f} | {s['auc_rbf']:.3f} |")
     return "\n".join(lines)
 

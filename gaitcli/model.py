@@ -310,23 +310,35 @@ class ReferenceModel:
         """Samples of the APD's moving average at a frame rate (:func:`smoothing_frames`)."""
         return smoothing_frames(self.smoothing_s, rate_hz)
 
-    def cycles_outside(self, samples: Samples) -> int:
-        """Scored cycles longer or shorter than every training cycle (slower or faster than the cohort walked).
+    def within_speeds(self, samples: Samples) -> np.ndarray:
+        """Per sample: whether its cycle lasts as long as some training cycle (the cohort walked this fast).
 
-        Their matched training cycles are the cohort's slowest or fastest, so
-        the limit of such a recording is that of the nearest training speed.
+        A cycle longer or shorter than every training cycle (compared at the
+        training frame rate, like :meth:`healthy_limit`) is slower or faster
+        than every walk of the cohort: the healthy APD at that speed, and so
+        its limit, is unknown (the healthy APD changes with speed, and
+        :meth:`healthy_limit` would take the nearest training speed's), so
+        scoring leaves such cycles out (:func:`gaitcli.scoring.score_subject`).
         """
         self.check_is_fitted()
-        counts = self._durations(samples)
+        durations, inverse = self._durations(samples)
         train, _ = self.loso_cycles_.durations()
-        return int(np.sum((counts < train.min()) | (counts > train.max())))
+        return ((durations >= train.min()) & (durations <= train.max()))[inverse]
 
-    def _durations(self, samples: Samples) -> np.ndarray:
-        """Samples per cycle of ``samples``, in frames at the training rate when both rates are known."""
-        _, counts = np.unique(samples.cycle, return_counts=True)
+    def cycles_outside(self, samples: Samples) -> tuple[int, int]:
+        """Cycles of ``samples`` slower (longer) and faster (shorter) than every training cycle."""
+        self.check_is_fitted()
+        durations, _ = self._durations(samples)
+        train, _ = self.loso_cycles_.durations()
+        return int(np.sum(durations > train.max())), int(np.sum(durations < train.min()))
+
+    def _durations(self, samples: Samples) -> tuple[np.ndarray, np.ndarray]:
+        """Samples per cycle of ``samples`` (in frames at the training rate when both rates are known),
+        and each sample's position in that array."""
+        _, inverse, counts = np.unique(samples.cycle, return_inverse=True, return_counts=True)
         if self.cohort_.get("rate_hz") and samples.rate_hz:
-            return counts * (self.cohort_["rate_hz"] / samples.rate_hz)
-        return counts
+            return counts * (self.cohort_["rate_hz"] / samples.rate_hz), inverse
+        return counts.astype(float), inverse
 
     def healthy_limit(self, samples: Samples) -> PredictionLimit:
         """The healthy limit of the APD for a recording like ``samples`` (one subject and side).
@@ -344,7 +356,7 @@ class ReferenceModel:
         """
         self.check_is_fitted()
         weights = {k: float(np.mean(samples.phase == k)) for k in sorted(int(k) for k in np.unique(samples.phase))}
-        values = matched_reference(self.loso_cycles_, self._durations(samples), weights, self.sigma2_ref_)
+        values = matched_reference(self.loso_cycles_, self._durations(samples)[0], weights, self.sigma2_ref_)
         ok = np.isfinite(values) & (values > 0)
         groups = np.unique(self.loso_cycles_.group)[ok]
         return prediction_limit(values[ok], alpha=self.alpha, n=len({self.loso_[g]["subject"] for g in groups}))

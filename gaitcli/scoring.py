@@ -260,7 +260,7 @@ FIELDS: dict[str, tuple[Callable[[Any], bool], str]] = {
     "false_alarm_interval": (lambda v: _is_ci(v) and 0 <= v[0] and v[1] <= 1,
                              "[low, high] of the limit's actual false-alarm rate (0..1)"),
     "limit_subjects": (lambda v: _is_count(v) and v >= 2, "the number of training subjects behind the limit (>= 2)"),
-    "cycles_outside_reference": (_is_count, "the number of cycles slower or faster than every training cycle"),
+    "cycles_outside_reference": (_is_count, "the number of cycles left out, slower or faster than every training cycle"),
     "constraint_theta_deg": (lambda v: isinstance(v, list) and all(_is_number(x) for x in v),
                              "a list of angles in degrees, one per phase"),
     "constraint_ci_deg": (lambda v: isinstance(v, list) and all(_is_number(x) for x in v),
@@ -338,9 +338,10 @@ class SubjectScore(ScoreRow):
         ``limit_subjects`` healthy subjects).
     limit_subjects : int
     cycles_outside_reference : int
-        Scored cycles slower or faster than every training cycle
-        (:meth:`ReferenceModel.cycles_outside`): the limit is then that of the
-        nearest training speed, and may be too low or too high.
+        Accepted cycles slower or faster than every training cycle
+        (:meth:`ReferenceModel.within_speeds`), left out of the APD and its
+        limit: the healthy APD at a speed the cohort never walked is unknown.
+        ``n_cycles`` counts the cycles scored, without these.
     baselines : dict
         Eq. (3) template differences, normalised like the APD.
     constraint_theta_deg : tuple of float
@@ -591,25 +592,32 @@ def score_subject(model: ReferenceModel, samples: Samples, *, subject: str, side
     model.check_is_fitted()
     sigma2 = model.sigma2_ref_
     # the APD, its limit, the identifiability and the templates on the interior samples (Samples.interior)
-    scored = samples.interior_samples()
+    # of the cycles within the reference's speeds (ReferenceModel.within_speeds)
+    interior = samples.interior_samples()
+    inside = model.within_speeds(interior)
+    if not inside.any():
+        raise GaitDataError(f"subject {subject!r} {side}: every cycle is slower or faster than every walk of the "
+                            "reference; expected some cycles at the reference's speeds (see assessment_problem)")
+    scored = interior.select(inside)
+    kept = samples.select(np.isin(samples.cycle, scored.cycle))
     window = model.smoothing_frames(samples.rate_hz or model.cohort_.get("rate_hz"))
     apd = cohort_policy_difference(scored, model.policy_.predict, model.constraint_, sigma2, window)
     ci = bootstrap_ci(apd, sigma2, n_boot=n_boot, seed=seed)
     limit = model.healthy_limit(scored)
-    spread = speed_spread(samples.cycle)
+    spread = speed_spread(kept.cycle)
     ident = [phase_identifiability(scored.X[m], scored.U[m], scored.cycle[m], spread=spread, phase=k, seed=seed,
                                    window=window) for k, m in ((k, scored.phase == k) for k in apd.phases)]
     baselines = {"linear": template_difference(scored, model.linear_.predict, sigma2, window).value,
                  "rbf": template_difference(scored, model.rbf_.predict, sigma2, window).value}
     if gait is None:
-        curves, starts = cycle_curves(samples, CURVE_POINTS)
+        curves, starts = cycle_curves(kept, CURVE_POINTS)
         gait = GaitSummary(np.round(curves, CURVE_DECIMALS), starts, (), (), "right" if side == "left" else "left",
                            apd.n_cycles, apd.n_cycles, ())
     return SubjectScore(
         subject=subject, side=side, group=group, n_cycles=apd.n_cycles, n_samples=apd.n_samples, apd=apd.value,
         apd_ci=ci, apd_phase=apd.phase_values, phases=apd.phases, z=limit.z(apd.value), label=limit.label(apd.value),
         threshold=limit.threshold, false_alarm_rate=limit.alpha, false_alarm_interval=limit.fa_interval,
-        limit_subjects=limit.n, cycles_outside_reference=model.cycles_outside(scored), baselines=baselines,
+        limit_subjects=limit.n, cycles_outside_reference=sum(model.cycles_outside(interior)), baselines=baselines,
         constraint_theta_deg=tuple(model.constraint_[k].theta_deg for k in apd.phases),
         constraint_ci_deg=tuple(r.constraint_ci_deg for r in ident), identifiable=tuple(r.identifiable for r in ident),
         files=tuple(files), file_sha256=tuple(file_sha256), pipeline=model.pipeline.to_dict(), gait=gait,
@@ -618,6 +626,38 @@ def score_subject(model: ReferenceModel, samples: Samples, *, subject: str, side
                                                                  np.asarray(model.curves_["mean"]), rate_hz,
                                                                  basis=model.policy_.basis_)[0],
     )
+
+
+def assessment_problem(model: ReferenceModel, samples: Samples,
+                       min_cycles: int = MIN_CYCLES) -> tuple[str, str] | None:
+    """Why ``samples`` (one subject and side, some accepted cycles) cannot give a valid APD, else None.
+
+    Returns ``(reason, advice)`` when a phase has fewer than ``min_cycles``
+    accepted cycles, or fewer than that within the reference's speeds
+    (:meth:`ReferenceModel.within_speeds`: the cycles :func:`score_subject`
+    scores).
+    """
+    for k in range(1, model.n_phases_ + 1):
+        n = len(set(samples.cycle[samples.phase == k]))
+        if n < min_cycles:
+            return (f"phase {k} has {n} accepted cycles; the APD needs at least {min_cycles} in every phase",
+                    "record more walking on this leg: at least 10 gait cycles")
+    interior = samples.interior_samples()
+    inside = model.within_speeds(interior)
+    for k in range(1, model.n_phases_ + 1):
+        n = len(set(interior.cycle[inside & (interior.phase == k)]))
+        if n < min_cycles:
+            slower, faster = model.cycles_outside(interior)
+            which = " and ".join(w for w, c in (("slower", slower), ("faster", faster)) if c)
+            if not which:  # every cycle within the speeds, but few samples of phase k away from its switches
+                return (f"phase {k} has {n} cycles with samples away from its phase switches; the APD needs at "
+                        f"least {min_cycles}", "record more walking on this leg: at least 10 gait cycles")
+            return (f"{slower + faster} of {interior.n_cycles()} cycles are {which} than every walk of the healthy "
+                    f"reference, so phase {k} has {n} cycles at the reference's speeds; the APD needs at least {min_cycles} "
+                    "(the healthy APD changes with speed and is not known at speeds the reference never walked)",
+                    "record this leg walking at a speed the reference was recorded at, or score against a "
+                    "reference that includes healthy walks at this patient's speed")
+    return None
 
 
 def _group_key(lc: LegCycles, by: str) -> str:
@@ -659,12 +699,7 @@ class ScoreTask:
                     + (f"; rejected: {why}" if why else "") + ")",
                     "record at least 10 gait cycles of steady walking on this leg (for example a 10 m walkway "
                     "walked four times), with both feet visible to the system at every step")
-        for k in range(1, self.model.n_phases_ + 1):
-            n = len(set(samples.cycle[samples.phase == k]))
-            if n < min_cycles:
-                return (f"phase {k} has {n} accepted cycles; the APD needs at least {min_cycles} in every phase",
-                        "record more walking on this leg: at least 10 gait cycles")
-        return None
+        return assessment_problem(self.model, samples, min_cycles)
 
     def not_assessable(self, reason: str, advice: str) -> "_Ready":
         files = self.files

@@ -113,9 +113,12 @@ def test_save_load_roundtrip_and_byte_identical(model, cohort, tmp_path, monkeyp
     # cycles slower or faster than every training cycle are counted: the training subject's own are not;
     # the same cycles played at twice the speed (half the frames at 120 Hz) are all shorter than any
     inner = half.interior_samples()  # what scoring compares (the table holds interior samples too)
-    assert model.cycles_outside(inner) == 0
+    assert model.cycles_outside(inner) == (0, 0) and model.within_speeds(inner).all()
     fast = dataclasses.replace(inner.select(np.arange(inner.n) % 2 == 0), rate_hz=120.0)
-    assert model.cycles_outside(fast) == half.n_cycles() == frames.size
+    assert model.cycles_outside(fast) == (0, half.n_cycles()) and half.n_cycles() == frames.size
+    assert not model.within_speeds(fast).any()
+    slow = dataclasses.replace(inner, rate_hz=60.0)  # the same frames taken as 60 Hz: twice as long
+    assert model.cycles_outside(slow) == (half.n_cycles(), 0)
     with zipfile.ZipFile(a) as zf:
         assert not any(n.endswith(".pkl") for n in zf.namelist())
         meta = json.loads(zf.read("meta.json"))
@@ -221,3 +224,30 @@ def test_the_same_recording_as_two_subjects_is_refused(cohort):
                      np.concatenate([one.cycle, one.cycle + one.cycle.max() + 1]), ("A", "B"))
     with pytest.raises(GaitDataError, match="do not vary"):
         ReferenceModel(step1=FAST, n_rbf_step2=20).fit(twin)
+
+
+def test_cycles_slower_than_every_training_walk_are_left_out_of_the_score(model, cohort):
+    """Issue #18: the healthy APD at a speed the cohort never walked is unknown, so such cycles are not scored."""
+    from gaitcli.samples import Samples
+    from gaitcli.scoring import assessment_problem, score_subject
+
+    own = cohort.select((cohort.subject == 0) & np.isin(cohort.cycle, np.unique(cohort.cycle)[:9]))
+    # the same cycles with every frame twice: twice as long as any training cycle, under new cycle ids
+    twice = np.repeat(np.arange(own.n), 2)
+    slowed = Samples(own.X[twice], own.U[twice], own.subject[twice], own.side[twice], own.phase[twice],
+                     own.cycle[twice] + 10**6, own.subjects, own.interior_mask()[twice], own.rate_hz)
+    both = Samples(*(np.concatenate([getattr(own, f), getattr(slowed, f)])
+                     for f in ("X", "U", "subject", "side", "phase", "cycle")), own.subjects,
+                   np.concatenate([own.interior_mask(), slowed.interior_mask()]), own.rate_hz)
+    alone = score_subject(model, own, subject="S1", side="left", n_boot=20)
+    mixed = score_subject(model, both, subject="S1", side="left", n_boot=20)
+    n = own.n_cycles()
+    assert alone.cycles_outside_reference == 0 and mixed.cycles_outside_reference == n
+    assert mixed.n_cycles == alone.n_cycles == n
+    assert mixed.apd == alone.apd and mixed.threshold == alone.threshold and mixed.label == alone.label
+    assert assessment_problem(model, both) is None
+    reason, advice = assessment_problem(model, slowed)
+    assert reason.startswith(f"{n} of {n} cycles are slower than every walk of the healthy reference")
+    assert "speed" in advice
+    with pytest.raises(GaitDataError, match="every cycle is slower or faster"):
+        score_subject(model, slowed, subject="S1", side="left")

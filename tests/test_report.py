@@ -114,6 +114,22 @@ def test_html_headline_and_phase_numbers_match_the_scores(scored, html_two):
     assert _fields(summary, "apd") == [num(r["apd"]) for r in rows]
 
 
+def test_cycles_left_out_for_their_speed_are_said_in_plain_words(scored):
+    rows, model, path, _ = scored
+    row = dict(rows[0], cycles_outside_reference=2)
+    doc = lxml.html.fromstring(build_report(S([row]), model, model_path=path, fmt="html", report_date=DATE))
+    text = _text(_assessment(doc, row))
+    n = row["n_cycles"]
+    assert (f"2 of the {n + 2} cycles were slower or faster than every healthy training walk and were left out"
+            in text)
+    assert f"only the {n} cycles at the reference's speeds were scored" in text
+    cells = [[_text(td) for td in tr.xpath("./th|./td")] for tr in _assessment(doc, row).xpath(".//tr")]
+    assert [c for c in cells if c[0].startswith("Cycles left out")] == [
+        ["Cycles left out (outside the reference's speeds)", f"2 of {n + 2}"]]
+    alone = lxml.html.fromstring(build_report(S(rows[:1]), model, model_path=path, fmt="html", report_date=DATE))
+    assert "were left out" not in _text(_assessment(alone, rows[0]))
+
+
 def test_html_spatiotemporal_and_provenance(scored, html_two):
     rows, model, model_path, _ = scored
     art = _assessment(html_two, rows[0])

@@ -70,7 +70,8 @@ def _assessment(row: SubjectScore, info: ModelInfo) -> Assessment:
     )
     headline = _words.headline(label=row.label, apd_ci=row.apd_ci, threshold=row.threshold, phases=phases)
     if row.cycles_outside_reference:
-        headline += " " + _words.OUTSIDE_SPEEDS.format(n=row.cycles_outside_reference, total=row.n_cycles)
+        headline += " " + _words.OUTSIDE_SPEEDS.format(
+            n=row.cycles_outside_reference, total=row.n_cycles + row.cycles_outside_reference, scored=row.n_cycles)
     return Assessment(score=row, phases=phases, headline=headline,
                       files=tuple(FileRecord(f, h) for f, h in zip(row.files, row.file_sha256)))
 

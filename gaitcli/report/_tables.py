@@ -68,7 +68,8 @@ def scores(a: Assessment) -> Table:
         ("False alarms of the limit", f"{100 * a.score.false_alarm_rate:g} % nominal; actual "
                                       f"{_words.ci(100 * a.score.false_alarm_interval[0], 100 * a.score.false_alarm_interval[1])}"
                                       f" % (90 % interval, {a.score.limit_subjects} healthy subjects)"),
-        ("Cycles outside the reference's speeds", f"{a.score.cycles_outside_reference} of {a.score.n_cycles}"),
+        ("Cycles left out (outside the reference's speeds)",
+         f"{a.score.cycles_outside_reference} of {a.score.n_cycles + a.score.cycles_outside_reference}"),
         ("Result", a.score.label),
         ("Cycles / samples scored", f"{a.score.n_cycles} / {a.score.n_samples}"),
     ]

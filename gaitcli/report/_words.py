@@ -38,8 +38,8 @@ Z_EXPLANATION = (
 )
 
 OUTSIDE_SPEEDS = (
-    "{n} of the {total} cycles are slower or faster than every healthy training walk, so the healthy limit is "
-    "that of the nearest training speed and the label is less certain."
+    "{n} of the {total} cycles were slower or faster than every healthy training walk and were left out: the "
+    "healthy APD at those speeds is not known, so only the {scored} cycles at the reference's speeds were scored."
 )
 
 BASELINE_EXPLANATION = (
