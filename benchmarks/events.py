@@ -1,6 +1,6 @@
 """Accuracy of every kinematic event detector against force plates, file events and simulated truth.
 
-    python benchmarks/events.py [--real DIR] [--sim-seed 101] [--sim-cycles 10] [--max-lag-ms 150]
+    python benchmarks/events.py [--real DIR] [--sim-seed 101] [--sim-cycles 10] [--max-lag-ms 150] [--swing-scan]
 
 Prints Markdown tables (the "Event detection" section of docs/validation.md) to stdout, progress to stderr.
 
@@ -17,8 +17,9 @@ Data
   (linear = healthy, limit-cycle, sinusoid = abnormal) and every pattern of :mod:`gaitcli.sim_patterns`
   (linear policy, ``--sim-severity``, default 0.5); truth = ``heel_strike_frames`` / ``toe_off_frames``
   of the ``.truth.json`` beside each trial.  The seed (default 101) is not one the detectors were looked
-  at on.  A last table (:func:`swing_table`) shows, from the walker's own truth, why its contacts are
-  hard to find.
+  at on.  A table (:func:`swing_table`) shows, from the walker's own truth, why its contacts are
+  hard to find, and ``--swing-scan`` (:func:`design_scan`) whether re-tuning the walker's terminal swing
+  within Table II's model could place its contact at the foot's most forward point.
 
 Metrics (per data set, reference, detector, side, event kind): each reference event is matched with
 the nearest detected event within ``--max-lag-ms``; error = detected minus reference (negative =
@@ -152,49 +153,111 @@ def swing_table(seed: int, cycles: int, severity: float) -> list[str]:
     extends (60 -> 10 deg), how much the hip extends between that point and the contact, the ankle's height
     above the walker's ground ``r2^0`` at that point and its lowest height during the knee extension before
     it (a floor the foot reached at its most forward point would be crossed there first), and where the
-    right leg's contact falls in the left's cycle (50 % in walking).  Median (min-max).
+    right leg's contact falls in the left's cycle (50 % in walking).  Also the knee flexion at contact, the
+    ankle's descent over the 2 frames after its most forward point (near the contact posture the ankle moves
+    almost only forward and back relative to the hip, so a contact within 2 frames of that point needs the
+    ankle within about this distance of ``r2^0`` there) and the share of contacts that come within 2 frames
+    of it (a ceiling for detectors of the most forward point, ``zeni`` and ``height``).  Median (min-max).
     """
-    from gaitcli.simulate import foot_position, simulate_trial
-
-    lines = ["| data | ankle most forward, % of cycle | most forward -> contact (ms) | knee extension 60 -> 10 deg "
-             "(ms) | hip extension after most forward (deg) | ankle above ground at most forward (cm) | lowest "
-             "ankle during the knee extension before it (cm) | right contact, % of the left cycle |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = ["| data | ankle most forward, % of cycle | most forward -> contact (ms) | contacts <= 2 frames after the "
+             "most forward point (%) | knee extension 60 -> 10 deg (ms) | knee flexion at contact (deg) | hip "
+             "extension after most forward (deg) | ankle above ground at most forward (cm) | its descent over the "
+             "next 2 frames (mm) | lowest ankle during the knee extension before it (cm) | right contact, % of the "
+             "left cycle |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for label, policy, pattern in sim_groups(severity):
-        vals: dict[str, list] = {k: [] for k in ("pos", "lead", "ext", "hip", "top", "dip", "alt")}
-        for subject in ("S6", "S7"):
-            for cadence in (93, 119, 140):
-                trial = simulate_trial(subject, cadence, n_cycles=cycles, policy=policy, seed=seed, pattern=pattern)
-                links = (trial.subject.upper_leg_m, trial.subject.lower_leg_m)
-                for s in (trial.left, trial.right):
-                    r, ground, p3 = foot_position(s.x, *links), s.ground_height_m, s.phase3_frames
-                    for a, b in zip(s.heel_strike_frames[:-1], s.heel_strike_frames[1:]):
-                        start = p3[(p3 > a) & (p3 < b)]
-                        if not start.size:
-                            continue
-                        f3 = int(start[0])
-                        top = f3 + int(np.argmax(r[f3:b + 1, 0]))
-                        knee = s.knee_flexion_deg[f3:b + 1]
-                        below60, below10 = np.flatnonzero(knee < 60), np.flatnonzero(knee < 10)
-                        if below60.size and below10.size:
-                            vals["ext"].append(1000.0 * (below10[0] - below60[0]) / trial.rate_hz)
-                        vals["pos"].append(100.0 * (top - a) / (b - a))
-                        vals["lead"].append(1000.0 * (b - top) / trial.rate_hz)
-                        vals["hip"].append(s.hip_flexion_deg[top] - s.hip_flexion_deg[b])
-                        vals["top"].append(100.0 * (r[top, 1] - ground))
-                        vals["dip"].append(100.0 * (r[f3:top + 1, 1].min() - ground))
-                lh, rh = trial.left.heel_strike_frames, trial.right.heel_strike_frames
-                for a, b in zip(lh[:-1], lh[1:]):
-                    inside = rh[(rh >= a) & (rh < b)]
-                    if inside.size:
-                        vals["alt"].append(100.0 * (inside[0] - a) / (b - a))
+        vals = _swing_values(policy, pattern, seed, cycles)
 
         def cell(key: str, fmt: str = ".0f") -> str:
             v = vals[key]
             return f"{np.median(v):{fmt}} ({np.min(v):{fmt}}-{np.max(v):{fmt}})" if v else "-"
 
-        lines.append(f"| {label} | {cell('pos')} | {cell('lead')} | {cell('ext')} | {cell('hip')} | {cell('top', '.1f')} "
-                     f"| {cell('dip', '.1f')} | {cell('alt')} |")
+        near = 100.0 * np.mean(np.asarray(vals["lead_frames"]) <= 2)
+        lines.append(f"| {label} | {cell('pos')} | {cell('lead')} | {near:.0f} | {cell('ext')} | {cell('knee_ic', '.1f')} "
+                     f"| {cell('hip')} | {cell('top', '.1f')} | {cell('drop', '.1f')} | {cell('dip', '.1f')} "
+                     f"| {cell('alt')} |")
+    return lines
+
+
+def _swing_values(policy, pattern, seed: int, cycles: int, design=None, cadences=(93, 119, 140)) -> dict[str, list]:
+    """Per-cycle terminal-swing values of :func:`swing_table` for S6 and S7 (both legs), from the truth."""
+    from gaitcli.simulate import DESIGN, foot_position, simulate_trial
+
+    vals: dict[str, list] = {k: [] for k in ("pos", "lead", "lead_frames", "ext", "knee_ic", "hip", "top", "drop",
+                                             "dip", "alt", "hip_peak")}
+    for subject in ("S6", "S7"):
+        for cadence in cadences:
+            trial = simulate_trial(subject, cadence, n_cycles=cycles, policy=policy, seed=seed, pattern=pattern,
+                                   design=design or DESIGN)
+            links = (trial.subject.upper_leg_m, trial.subject.lower_leg_m)
+            for s in (trial.left, trial.right):
+                r, ground, p3 = foot_position(s.x, *links), s.ground_height_m, s.phase3_frames
+                for a, b in zip(s.heel_strike_frames[:-1], s.heel_strike_frames[1:]):
+                    start = p3[(p3 > a) & (p3 < b)]
+                    if not start.size:
+                        continue
+                    f3 = int(start[0])
+                    top = f3 + int(np.argmax(r[f3:b + 1, 0]))
+                    knee = s.knee_flexion_deg[f3:b + 1]
+                    below60, below10 = np.flatnonzero(knee < 60), np.flatnonzero(knee < 10)
+                    if below60.size and below10.size:
+                        vals["ext"].append(1000.0 * (below10[0] - below60[0]) / trial.rate_hz)
+                    vals["pos"].append(100.0 * (top - a) / (b - a))
+                    vals["lead"].append(1000.0 * (b - top) / trial.rate_hz)
+                    vals["lead_frames"].append(b - top)
+                    vals["knee_ic"].append(s.knee_flexion_deg[b])
+                    vals["drop"].append(1000.0 * (r[top, 1] - r[min(top + 2, b), 1]))
+                    vals["hip_peak"].append(100.0 * int(np.argmax(s.hip_flexion_deg[a:b + 1])) / (b - a))
+                    vals["hip"].append(s.hip_flexion_deg[top] - s.hip_flexion_deg[b])
+                    vals["top"].append(100.0 * (r[top, 1] - ground))
+                    vals["dip"].append(100.0 * (r[f3:top + 1, 1].min() - ground))
+            lh, rh = trial.left.heel_strike_frames, trial.right.heel_strike_frames
+            for a, b in zip(lh[:-1], lh[1:]):
+                inside = rh[(rh >= a) & (rh < b)]
+                if inside.size:
+                    vals["alt"].append(100.0 * (inside[0] - a) / (b - a))
+    return vals
+
+
+#: Terminal-swing designs of :func:`design_scan`: (phase-3 gain factor c_3, phase-3 knee target q2*_3 in deg
+#: (minus the knee flexion; Table II: 0), maximum knee flexion x2^min in deg).  The first is the default.
+SCAN_DESIGNS = ((5.6923, -5.0, 65.0), (5.6923, 0.0, 65.0), (4.0, -5.0, 65.0), (4.0, -10.0, 65.0), (3.0, -5.0, 65.0),
+                (3.0, 0.0, 65.0), (3.5, -7.5, 70.0), (3.0, -10.0, 72.0), (2.0, -5.0, 65.0))
+
+
+def design_scan(seed: int, cycles: int) -> list[str]:
+    """Can the walker's own terminal swing put its contact at the foot's most forward point?
+
+    The healthy walker (linear policy) with phase 3 changed as in :data:`SCAN_DESIGNS` (everything else,
+    Table II's rows and end conditions, the policy and the cadence calibration, as in the default), S6 and
+    S7 at 93, 119 and 140 spm, both legs: the share of cycles whose contact comes within 2 frames of the
+    ankle's most forward point, with the knee 0-5 deg flexed at contact (normal gait), and with it more
+    than 10 deg flexed (the ankle crossed ``r2^0`` during the knee extension: a trip).
+    """
+    from dataclasses import replace
+
+    from gaitcli.simulate import DESIGN, HEALTHY, SimulationError
+
+    def pct(mask: np.ndarray) -> str:
+        return f"{100.0 * np.mean(mask):.0f}"
+
+    lines = ["| c_3 | knee target q2*_3 (deg) | x2^min (deg) | cycles | most forward <= 2 frames before contact (%) "
+             "| knee 0-5 deg at contact (%) | both (%) | knee > 10 deg at contact (%) | most forward -> contact "
+             "(frames) | hip flexion peak, % of cycle |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for c3, knee, kmax in SCAN_DESIGNS:
+        design = replace(DESIGN, phase_gain=(*DESIGN.phase_gain[:2], c3), knee_max_flexion_deg=kmax,
+                         target_deg=(*DESIGN.target_deg[:2], (DESIGN.target_deg[2][0], knee)))
+        head = f"| {c3:g} | {knee:g} | {kmax:g} |"
+        try:
+            vals = _swing_values("linear", HEALTHY, seed, cycles, design=design)
+        except SimulationError as exc:
+            reason = exc.message.split(": ")[-1].split(";")[0]  # e.g. "cycle 1 phase 1 ends on its first frame (...)"
+            lines.append(f"{head} does not walk: {reason} |" + " - |" * 6)
+            continue
+        lead, kic = np.asarray(vals["lead_frames"]), np.asarray(vals["knee_ic"])
+        near, normal = lead <= 2, (kic >= 0.0) & (kic <= 5.0)
+        lines.append(f"{head} {lead.size} | {pct(near)} | {pct(normal)} | {pct(near & normal)} | {pct(kic > 10.0)} | "
+                     f"{np.median(lead):.0f} ({lead.min()}-{lead.max()}) | {np.median(vals['hip_peak']):.0f} |")
     return lines
 
 
@@ -333,6 +396,31 @@ def foot_physics(trials, source) -> tuple[float, float, float]:
             1000.0 * float(np.median(lead)))
 
 
+def sim_summary(sims, labels, dets) -> list[str]:
+    """% of the simulated initial contacts within 1 and 2 frames of the truth, per group, detector and side."""
+    out = []
+    for frames in (2, 1):
+        out += [f"#### Simulated initial contacts within {frames} frame{'s' if frames > 1 else ''} of the truth "
+                "(% of contacts: both sides, left / right)", "",
+                "| data | " + " | ".join(dets) + " |", "|---|" + "---|" * len(dets)]
+        for label in labels:
+            group = [t for t in sims if t["group"] == label]
+            cells = []
+            for det in dets.values():
+                hits, totals = [], []
+                for side in SIDES:
+                    errs, n, period = errors_of(group, det, "truth", side, "heel_strike", 0.4)
+                    ok = errs[np.isfinite(errs)]
+                    hits.append(int(np.sum(np.abs(ok) <= frames * period + 1e-6)) if period else 0)
+                    totals.append(n)
+                pcts = [f"{100.0 * h / n:.0f}" if n else "-" for h, n in zip(hits, totals)]
+                both = f"{100.0 * sum(hits) / sum(totals):.0f}" if sum(totals) else "-"
+                cells.append(f"{both} ({' / '.join(pcts)})")
+            out.append(f"| {label} | " + " | ".join(cells) + " |")
+        out.append("")
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--real", type=Path, default=ROOT.parent / "shared" / "data" / "real")
@@ -342,6 +430,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--sim-severity", type=float, default=0.5, help="severity of the simulated patterns")
     parser.add_argument("--no-sim", action="store_true", help="skip the simulated trials")
     parser.add_argument("--no-real", action="store_true", help="skip the real C3D trials")
+    parser.add_argument("--swing-scan", action="store_true",
+                        help="add the terminal-swing design scan (design_scan, about 2 min more)")
     args = parser.parse_args(argv)
     lag = args.max_lag_ms / 1000.0
     dets = detectors()
@@ -379,21 +469,7 @@ def main(argv: list[str] | None = None) -> int:
                 what = f"policy {label}" if label in POLICIES else f"pattern {label} (linear policy)"
                 out += [f"#### Simulated MVNX without footContacts, {what} (seed {args.sim_seed}, "
                         f"{len(group)} trials, 120 Hz)", "", *accuracy_table(group, "truth", 0.4, dets), ""]
-            out += ["#### Simulated initial contacts within 2 frames of the truth (both sides, % of contacts)", "",
-                    "| data | " + " | ".join(dets) + " |", "|---|" + "---|" * len(dets)]
-            for label in labels:
-                group = [t for t in sims if t["group"] == label]
-                cells = []
-                for det in dets.values():
-                    hits = total = 0
-                    for side in SIDES:
-                        errs, n, period = errors_of(group, det, "truth", side, "heel_strike", 0.4)
-                        ok = errs[np.isfinite(errs)]
-                        hits += int(np.sum(np.abs(ok) <= 2 * period + 1e-6)) if period else 0
-                        total += n
-                    cells.append(f"{100.0 * hits / total:.0f}" if total else "-")
-                out.append(f"| {label} | " + " | ".join(cells) + " |")
-            out.append("")
+            out += sim_summary(sims, labels, dets)
         out += ["#### Foot kinematics around contact (why the detectors work or fail)", "",
                 "| data | stance foot speed / walking speed, median | 90th percentile | in the 100 ms before the heel "
                 "strike, median | foot most forward, ms before the heel strike (median) |", "|---|---|---|---|---|"]
@@ -405,6 +481,9 @@ def main(argv: list[str] | None = None) -> int:
         if not args.no_sim:
             out += [f"#### Simulated swing and leg alternation (seed {args.sim_seed}; both legs, Table II cycles)", "",
                     *swing_table(args.sim_seed, args.sim_cycles, args.sim_severity), ""]
+        if args.swing_scan:
+            out += [f"#### Terminal-swing designs of the healthy walker (seed {args.sim_seed}; S6, S7 at 93, 119, 140 "
+                    "spm; both legs)", "", *design_scan(args.sim_seed, args.sim_cycles), ""]
     print("\n".join(out))
     return 0
 
