@@ -242,8 +242,9 @@ def design_scan(seed: int, cycles: int) -> list[str]:
         return f"{100.0 * np.mean(mask):.0f}"
 
     lines = ["| c_3 | knee target q2*_3 (deg) | x2^min (deg) | cycles | most forward <= 2 frames before contact (%) "
-             "| knee 0-5 deg at contact (%) | both (%) | knee > 10 deg at contact (%) | most forward -> contact "
-             "(frames) | hip flexion peak, % of cycle |", "|---|---|---|---|---|---|---|---|---|---|"]
+             "| knee 0-5 deg at contact (%) | both (%) | knee > 10 deg at contact (%) | knee flexion at contact (deg) "
+             "| most forward -> contact (frames) | hip flexion peak, % of cycle |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for c3, knee, kmax in SCAN_DESIGNS:
         design = replace(DESIGN, phase_gain=(*DESIGN.phase_gain[:2], c3), knee_max_flexion_deg=kmax,
                          target_deg=(*DESIGN.target_deg[:2], (DESIGN.target_deg[2][0], knee)))
@@ -252,12 +253,13 @@ def design_scan(seed: int, cycles: int) -> list[str]:
             vals = _swing_values("linear", HEALTHY, seed, cycles, design=design)
         except SimulationError as exc:
             reason = exc.message.split(": ")[-1].split(";")[0]  # e.g. "cycle 1 phase 1 ends on its first frame (...)"
-            lines.append(f"{head} does not walk: {reason} |" + " - |" * 6)
+            lines.append(f"{head} does not walk: {reason} |" + " - |" * 7)
             continue
         lead, kic = np.asarray(vals["lead_frames"]), np.asarray(vals["knee_ic"])
         near, normal = lead <= 2, (kic >= 0.0) & (kic <= 5.0)
         lines.append(f"{head} {lead.size} | {pct(near)} | {pct(normal)} | {pct(near & normal)} | {pct(kic > 10.0)} | "
-                     f"{np.median(lead):.0f} ({lead.min()}-{lead.max()}) | {np.median(vals['hip_peak']):.0f} |")
+                     f"{np.median(kic):.1f} ({kic.min():.1f}-{kic.max():.1f}) | {np.median(lead):.0f} "
+                     f"({lead.min()}-{lead.max()}) | {np.median(vals['hip_peak']):.0f} |")
     return lines
 
 

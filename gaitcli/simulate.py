@@ -98,6 +98,12 @@ detection".  Known limits for event detection there too: in phase 3 the knee
 extends within about 60 ms, the ankle is furthest forward at about 72 % of the
 cycle, and the foot then hovers 0.6-5 cm above ``r2^0`` for 120-380 ms before
 the heel strike; the pelvis moves at a constant speed, so the stance foot slides.
+Re-tuning phase 3 within Table II (``c_3``, the knee target, ``x2^min``) does not
+move the contact to the foot's most forward point: with a fixed hip height the
+ankle moves almost only forward and back near the contact posture (it descends
+about 1 mm in the 2 frames after its most forward point), so a slower knee
+extension makes the ankle cross ``r2^0`` during the extension instead (a trip, knee
+up to 27 deg flexed at contact); ``benchmarks/events.py --swing-scan``.
 
 Foot contacts (written to MVNX, see :func:`trial_contacts`): heel contact from
 the heel strike frame (start of phase 1) to the last frame of phase 1 (heel
