@@ -4,7 +4,8 @@
 
 One command, seeded.  For each reference policy (linear, limit-cycle):
 
-* reference: S1-S5 of Table VI x 5 cadences (93-140 spm) x 8 cycles, 0.5 deg angle noise, written as
+* reference: S1-S5 of Table VI (``--ref-subjects N``: S1..S7, then leg lengths drawn within Table VI's
+  range) x 5 cadences (93-140 spm) x 8 cycles, 0.5 deg angle noise, written as
   MVNX and read back through the package's pipeline (footContacts heel strikes, Table II phases from
   the angles, Savitzky-Golay u), trained as ``gait train`` does (left leg, as the demo);
 * held-out healthy cohort (never seen in training, acceptance split fixed before any tuning):
@@ -207,8 +208,18 @@ def auc(neg, pos) -> float:
 
 
 # ----------------------------------------------------------------------------- one reference
+def reference_subjects(n: int, seed: int) -> list[Subject]:
+    """The reference cohort: Table VI's S1..S7 in order, then leg lengths drawn within Table VI's range."""
+    table = list(subject_cohort())
+    lo = np.min([[s.upper_leg_m, s.lower_leg_m] for s in table], axis=0)
+    hi = np.max([[s.upper_leg_m, s.lower_leg_m] for s in table], axis=0)
+    rng = np.random.default_rng([seed, 19])
+    extra = [Subject(f"R{i:02d}", *np.round(rng.uniform(lo, hi), 3)) for i in range(max(0, n - len(table)))]
+    return (table + extra)[:n]
+
+
 def run_reference(ref_policy: str, seed: int, quick: bool, smoothing_s: float = 0.1, with_paper: bool = True,
-                  patterns_fn: Callable = clinical_patterns) -> dict:
+                  ref_subjects: int = 5, patterns_fn: Callable = clinical_patterns) -> dict:
     cfg = config(quick)
     t0 = time.perf_counter()
     healthy = make_policy(ref_policy)
@@ -221,7 +232,7 @@ def run_reference(ref_policy: str, seed: int, quick: bool, smoothing_s: float = 
         tmp = Path(tmpd)
         # reference cohort
         ref_specs = [dict(sim=(s, c, seed * 1000 + j)) for j, (s, c) in
-                     enumerate((s, c) for s in subject_cohort(["S1", "S2", "S3", "S4", "S5"]) for c in REF_CADENCES)]
+                     enumerate((s, c) for s in reference_subjects(ref_subjects, seed) for c in REF_CADENCES)]
         ref_trials = simulate(ref_specs, lambda s: healthy, lambda s: cfg["ref_cycles"])
         ref = [to_samples(t, tmp / "ref", heading=0.0, treadmill=False, noise_seed=seed * 1000 + j,
                           sides=("left",))["left"] for j, t in enumerate(ref_trials)]
@@ -295,7 +306,7 @@ def run_reference(ref_policy: str, seed: int, quick: bool, smoothing_s: float = 
                 row["paper_apd"], row["paper_thr"] = (paper.apd(S) if with_paper else float("nan")), paper_thr
                 rows.append(row)
         log("scored")
-    return dict(ref=ref_policy, seed=seed, quick=quick, rows=rows, wall_s=time.perf_counter() - t0,
+    return dict(ref=ref_policy, seed=seed, quick=quick, ref_subjects=ref_subjects, rows=rows, wall_s=time.perf_counter() - t0,
                 loso=[r["apd"] for r in model.loso_], paper_threshold=paper_thr,
                 constraints={k: c.to_json() for k, c in model.constraint_.items()})
 
@@ -384,10 +395,12 @@ def main(argv=None) -> list[dict]:
     ap.add_argument("--refs", default="linear,limit-cycle")
     ap.add_argument("--out", default=None, help="write the rows and the summary as JSON here")
     ap.add_argument("--smoothing-s", type=float, default=0.1, help="the model's APD moving average (s)")
+    ap.add_argument("--ref-subjects", type=int, default=5,
+                    help="healthy reference subjects: Table VI's S1..S7, then leg lengths drawn in its range")
     ap.add_argument("--paper", action="store_true",
                     help="also score by the paper's Algorithm 2 (the 'before' rows; Step 1 per leg, slow)")
     args = ap.parse_args(argv)
-    tasks = [(r, args.seed, args.quick, args.smoothing_s, args.paper) for r in args.refs.split(",")]
+    tasks = [(r, args.seed, args.quick, args.smoothing_s, args.paper, args.ref_subjects) for r in args.refs.split(",")]
     t0 = time.perf_counter()
     if args.jobs > 1 and len(tasks) > 1:
         with mp.get_context("fork").Pool(min(args.jobs, len(tasks))) as pool:
