@@ -53,6 +53,7 @@ from gaitcli.cli import app  # noqa: E402
 from gaitcli.simulate import simulate_trial, write_trial  # noqa: E402
 from gaitcli.stream import LiveOptions, LiveSession, frame_datagrams, impair, load_pipeline, read_for_stream  # noqa: E402
 from gaitcli.stream import _live  # noqa: E402
+from gaitcli.stream import _pipeline as pipe  # noqa: E402
 from gaitcli.modelfile import jsonable  # noqa: E402
 from gaitcli.stream._protocol import parse_datagram  # noqa: E402
 
@@ -178,21 +179,39 @@ def lossy(model: Path, path: Path, seeds: int) -> list[dict]:
     return out
 
 
-def final(model_pipeline, frames, options=None) -> dict:
-    """Each leg's last assessable row of a session fed ``frames`` (None when none)."""
-    s = LiveSession(model_pipeline, options or LiveOptions())
+def session_result(pipeline, frames) -> dict:
+    """Per leg of a session fed ``frames``: the last assessable row (None if none), each scored cycle's
+    samples by its first sample counter, and the cycles marked not assessable for their gaps."""
+    s = LiveSession(pipeline, LiveOptions())
     rows = [r for f in frames for d in f for r in s.feed(d)] + s.finish()
-    return {side: ([r for r in rows if r["side"] == side and r["assessable"]] or [None])[-1] for side in s.legs}
+    first = s.buffer.first_sample if s.buffer else 0
+    out = {}
+    for side, st in s.legs.items():
+        mine = [r for r in rows if r["side"] == side]
+        out[side] = {"final": ([r for r in mine if r["assessable"]] or [None])[-1],
+                     "cycles": {start + first: smp for start, smp in zip(st.starts, st.samples)},
+                     "gap_rejected": sum("during a fast movement" in (r["reason"] or "") for r in mine)}
+    return out
 
 
-def sample_data(tmp: Path, seeds: int) -> None:
+#: Loss seeds of the sample-data check: 0-4 chose ``LiveOptions.max_gap_effect`` (dev), 5-14 are held out.
+DEV_SEEDS, HELD_OUT_SEEDS = range(0, 5), range(5, 15)
+
+
+def sample_data(tmp: Path, seeds: range) -> None:
+    """Part 5: the README model and every test recording of the sample data, lossless and lossy.
+
+    Per leg and loss seed the final APD of the lossy session against the lossless one's (M1), and,
+    when the lossy session marked cycles not assessable for their gaps, also against the lossless
+    APD of the same cycles (M2: what was scored, scored right).  A leg fails when its APD is more
+    than 10 % off with no cycle marked (scored from gapped data silently).
+    """
     data = ROOT / "gaitcli" / "sample_data"
     model = tmp / "zeni.gaitref"
     cli("train", str(data / "reference"), "-o", str(model), "--events", "zeni", "--phases", "contacts", "--jobs", "1")
     pipeline = load_pipeline(model)
     rel, labels, legs = [], 0, 0
-    lossy_err: dict[str, list[float]] = {"normal": [], "abnormal": []}
-    flips = unscored = 0
+    stats = {}
     for path in sorted((data / "test").glob("*/*.mvnx.gz")):
         kind = path.parent.name.split("_")[1]
         result = CliRunner().invoke(app, ["score", str(model), str(path), "--format", "json", "--jobs", "1"])
@@ -200,28 +219,50 @@ def sample_data(tmp: Path, seeds: int) -> None:
             raise SystemExit(result.output)
         ref = {r["side"]: r for r in map(json.loads, result.output.splitlines())}
         rec = read_for_stream(path)
-        clean = final(pipeline, frame_datagrams(rec))
-        for side, row in clean.items():
+        clean = session_result(pipeline, frame_datagrams(rec))
+        for side, leg in clean.items():
             legs += 1
-            rel.append(abs(row["apd"] / ref[side]["apd"] - 1))
-            labels += row["label"] == ref[side]["label"]
-        for seed in range(seeds):
-            lossy = final(pipeline, impair(frame_datagrams(rec), loss=0.3, reorder=0.05, seed=seed))
-            for side, row in lossy.items():
-                if row is None:
-                    unscored += 1
+            rel.append(abs(leg["final"]["apd"] / ref[side]["apd"] - 1))
+            labels += leg["final"]["label"] == ref[side]["label"]
+        for seed in seeds:
+            split = "dev" if seed in DEV_SEEDS else "held-out"
+            lossy = session_result(pipeline, impair(frame_datagrams(rec), loss=0.3, reorder=0.05, seed=seed))
+            for side, leg in lossy.items():
+                st = stats.setdefault((split, kind), {"legs": 0, "na": 0, "m1": [], "m2": [], "marked": 0,
+                                                      "silent_fail": 0, "flips": 0, "cycles_rejected": 0})
+                st["legs"] += 1
+                st["cycles_rejected"] += leg["gap_rejected"]
+                if leg["final"] is None:
+                    st["na"] += 1
                     continue
-                lossy_err[kind].append(row["apd"] / clean[side]["apd"] - 1)
-                flips += row["label"] != clean[side]["label"]
+                base = clean[side]["final"]
+                m1 = abs(leg["final"]["apd"] / base["apd"] - 1)
+                st["m1"].append(m1)
+                st["flips"] += leg["final"]["label"] != base["label"]
+                if leg["gap_rejected"]:
+                    st["marked"] += 1
+                    same = [clean[side]["cycles"].get(k) for k in leg["cycles"]]
+                    if all(x is not None for x in same):
+                        apd = pipe.score(pipeline, pipe.join_samples(same, "live"), subject="live", side=side,
+                                         files=("stream",)).apd
+                        st["m2"].append(abs(leg["final"]["apd"] / apd - 1))
+                elif m1 > 0.1:
+                    st["silent_fail"] += 1
     print(f"sample data, {legs} legs of {legs // 2} test recordings, live (--window 0) against gait score of the file:")
     print(f"  APD relative difference: max {max(rel):.1e}, median {np.median(rel):.1e} (goal < 1 %); "
           f"labels equal on {labels} of {legs}")
-    if seeds:
-        print(f"  30 % loss + 5 % reorder, {seeds} seeds: {unscored} legs not assessable, {flips} labels changed")
-        for kind, err in lossy_err.items():
-            e = np.abs(err)
-            print(f"  {kind} legs: {np.sum(e <= 0.1)} of {e.size} within 10 % of the lossless APD, "
-                  f"median {100 * np.median(e):.1f} %, max {100 * e.max():.1f} %")
+    if stats:
+        print(f"  30 % loss + 5 % reorder, seeds {seeds.start}-{seeds.stop - 1} (dev {DEV_SEEDS.start}-{DEV_SEEDS.stop - 1} "
+              f"chose max_gap_effect; the rest held out); M1 = |lossy / lossless final APD - 1|; legs with cycles "
+              "marked not assessable for their gaps also M2 = against the lossless APD of the same cycles")
+    for (split, kind), st in sorted(stats.items()):
+        m1, m2 = np.array(st["m1"]), np.array(st["m2"])
+        print(f"  {split:8s} {kind:8s}: {st['legs']} legs, {len(m1)} scored ({st['na']} not assessable), "
+              f"{st['cycles_rejected']} cycles marked not assessable for gaps; M1 within 10 %: {np.sum(m1 <= 0.1)} of "
+              f"{m1.size} (median {100 * np.median(m1):.1f} %, max {100 * m1.max():.1f} %); legs with marked cycles: "
+              f"{st['marked']}, M2 within 10 %: {np.sum(m2 <= 0.1)} of {m2.size}"
+              + (f" (max {100 * m2.max():.1f} %)" if m2.size else "")
+              + f"; off by > 10 % with no cycle marked: {st['silent_fail']}; labels changed {st['flips']}")
 
 
 def main() -> None:
@@ -230,7 +271,10 @@ def main() -> None:
     parser.add_argument("--loss-seeds", type=int, default=3, help="lossy runs (0 skips part 4)")
     parser.add_argument("--port", type=int, default=9799)
     parser.add_argument("--sample-seeds", type=int, default=-1,
-                        help="part 5: lossy runs per sample recording (-1 skips part 5, 0 runs only the lossless one)")
+                        help="part 5: lossy runs per sample recording, seeds 0..N-1 (0-4 dev, 5+ held out; "
+                             "-1 skips part 5, 0 runs only the lossless one)")
+    parser.add_argument("--sample-first-seed", type=int, default=0, help="part 5: first loss seed")
+    parser.add_argument("--only-sample-data", action="store_true", help="run part 5 alone")
     parser.add_argument("--identifiability-kmeans", type=int, default=0, metavar="N",
                         help="proposal: identifiability's k-means on at most N states (0: as in gaitcli)")
     args = parser.parse_args()
@@ -241,14 +285,19 @@ def main() -> None:
         identifiability.fit_basis = lambda X, m, seed: fit(X[:: max(1, -(-len(X) // cap))], m, seed=seed)
     with tempfile.TemporaryDirectory() as tmp_s:
         tmp = Path(tmp_s)
+        extra = f" --identifiability-kmeans {args.identifiability_kmeans}" if args.identifiability_kmeans else ""
+        extra += f" --sample-seeds {args.sample_seeds}" if args.sample_seeds >= 0 else ""
+        extra += f" --sample-first-seed {args.sample_first_seed}" if args.sample_first_seed else ""
+        if args.only_sample_data:
+            print(f"command: python benchmarks/live.py --only-sample-data{extra}")
+            sample_data(tmp, range(args.sample_first_seed, args.sample_first_seed + max(args.sample_seeds, 0)))
+            return
         print("training the tiny reference ...", file=sys.stderr)
         model = train(tmp)
         fast = trial(tmp, 240.0, args.cycles)
         r = in_process(model, fast)
         d = r["duration_s"]
         handling = r["total_cpu"] - r["score_cpu"]
-        extra = f" --identifiability-kmeans {args.identifiability_kmeans}" if args.identifiability_kmeans else ""
-        extra += f" --sample-seeds {args.sample_seeds}" if args.sample_seeds >= 0 else ""
         print(f"command: python benchmarks/live.py --cycles {args.cycles} --loss-seeds {args.loss_seeds}{extra}")
         print(f"240 Hz full body: {d:.1f} s of walking, {r['datagrams']} datagrams, {r['cycles']} cycles")
         print(f"  baseline, parsing only:         {100 * r['parse_cpu'] / d:6.2f} % of one core")
@@ -285,7 +334,7 @@ def main() -> None:
                       f"{row['filled']} frames with interpolated joint angles")
             print(f"  {within} of {legs} legs within 10 % of the lossless APD (goal: all)")
         if args.sample_seeds >= 0:
-            sample_data(tmp, args.sample_seeds)
+            sample_data(tmp, range(args.sample_first_seed, args.sample_first_seed + args.sample_seeds))
 
 
 if __name__ == "__main__":

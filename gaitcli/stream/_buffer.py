@@ -1,11 +1,18 @@
 """Received frames to a bounded history of contiguous frames, with short gaps filled.
 
 Real streams drop frames (whole samples, or one message type of a sample).
-:class:`FrameBuffer` fills a gap of at most ``max_gap_frames`` frames in a
-channel (joint angles; segment pose) by linear interpolation between the
-frames on either side (quaternions: normalised linear interpolation), and
-marks those frames as filled.  A longer gap is not bridged: the frames whose
-channel cannot be filled are left out, so the frame numbers jump there and
+The hip and knee flexion, which the analysis uses, are recovered first from
+the other message: when a frame's joint angles (type 20) are lost but its
+segment pose (type 02) arrived, the flexion is computed from the segments'
+quaternions (:func:`gaitcli.stream._frames.leg_flexion_from_pose`, MVN's own
+definition), once the stream has shown that the two agree (the last
+:data:`AGREE_FRAMES` frames with both messages within ``pose_flexion_tol_deg``).
+What is still missing is interpolated: :class:`FrameBuffer` fills a gap of at
+most ``max_gap_frames`` frames in a channel (joint angles; segment pose; leg
+flexion) with the parabola through the received frames on either side
+(:func:`interpolate`; quaternions normalised afterwards), and marks those
+frames as filled.  A longer gap is not bridged: the frames whose channel
+cannot be filled are left out, so the frame numbers jump there and
 :func:`gaitcli.cycles.segment_cycles` rejects any cycle across it ("gap in frame
 numbers"): a cycle is never scored from gapped data silently.
 
@@ -29,9 +36,11 @@ from gaitcli.io.mvnx_writer import JOINTS, SEGMENTS
 from gaitcli.kinematics import HIP_RANGE_DEG, KNEE_RANGE_DEG
 from gaitcli.kinematics import JOINTS as LEG_JOINTS
 from gaitcli.recording import LEG_SEGMENTS
+from gaitcli.stream._frames import FLEXION_JOINTS, leg_flexion_from_pose
 
 N_SEG, N_JOINT = len(SEGMENTS), len(JOINTS)
 _LEG_J = [list(JOINTS).index(j) for pair in LEG_JOINTS.values() for j in pair]
+assert tuple(list(JOINTS)[j] for j in _LEG_J) == FLEXION_JOINTS
 _LEG_S = [SEGMENTS.index(s) for s in LEG_SEGMENTS]
 _LO = np.array([HIP_RANGE_DEG[0], KNEE_RANGE_DEG[0]] * 2)  # hip, knee, hip, knee flexion bounds
 _HI = np.array([HIP_RANGE_DEG[1], KNEE_RANGE_DEG[1]] * 2)
@@ -42,7 +51,11 @@ def angles_usable(angles: np.ndarray) -> bool:
     leg = angles[_LEG_J]
     if not np.isfinite(leg).all():
         return False
-    flex = leg[:, 2]
+    return flexion_usable(leg[:, 2])
+
+
+def flexion_usable(flex: np.ndarray) -> bool:
+    """Hip, knee, hip, knee flexion finite and within the plausible ranges of :mod:`gaitcli.kinematics`."""
     return bool(np.all((flex >= _LO) & (flex <= _HI)))
 
 #: One frame as spooled to disk (little-endian, fixed size).
@@ -50,8 +63,11 @@ FRAME_DTYPE = np.dtype([
     ("index", "<i8"), ("filled", "u1"), ("angles", "<f4", (N_JOINT, 3)), ("pos", "<f4", (N_SEG, 3)),
     ("quat", "<f4", (N_SEG, 4)),
 ])
-#: ``filled`` bits.
-FILLED_ANGLES, FILLED_POSE = 1, 2
+#: ``filled`` bits: joint angles not received (all joints but the leg flexion interpolated), segment pose
+#: interpolated, hip and knee flexion interpolated, hip and knee flexion computed from the received pose.
+FILLED_ANGLES, FILLED_POSE, FILLED_FLEXION, FLEXION_FROM_POSE = 1, 2, 4, 8
+#: Consecutive frames with both messages whose flexion agrees before the pose stands in for lost joint angles.
+AGREE_FRAMES = 5
 
 
 @dataclass(frozen=True)
@@ -61,12 +77,16 @@ class BufferStats:
     frames: int
     filled_angles: int
     filled_pose: int
+    filled_flexion: int
+    flexion_from_pose: int
     dropped: int
     breaks: int
 
     def to_json(self) -> dict:
         return {"frames_kept": self.frames, "frames_filled_angles": self.filled_angles,
-                "frames_filled_pose": self.filled_pose, "frames_dropped": self.dropped, "breaks": self.breaks}
+                "frames_filled_pose": self.filled_pose, "frames_filled_flexion": self.filled_flexion,
+                "frames_flexion_from_pose": self.flexion_from_pose, "frames_dropped": self.dropped,
+                "breaks": self.breaks}
 
 
 def interpolate(t: int, before, left, right) -> np.ndarray:
@@ -89,6 +109,29 @@ def interpolate(t: int, before, left, right) -> np.ndarray:
     return l0 * v0 + l1 * v1 + l2 * v2
 
 
+def alternative_fills(values: np.ndarray, filled: np.ndarray, index: np.ndarray) -> list[np.ndarray]:
+    """``values`` (n, m) with its filled frames filled two other ways: straight lines, and parabolas
+    through the first received frame after the gap instead of the one before (:func:`interpolate`).
+
+    Where the buffer's parabola is a good model of the lost frames the three
+    agree; where the motion changes fast around a gap they differ, and by how
+    much bounds what the gap can do to anything computed from the values.
+    Gaps at the ends of ``values`` keep their values.
+    """
+    line, after = values.copy(), values.copy()
+    known = np.flatnonzero(~filled)
+    for s in np.flatnonzero(filled & ~np.r_[False, filled[:-1]]):
+        e = s + int(np.argmin(filled[s:])) if not filled[s:].all() else filled.size
+        if s == 0 or e == filled.size:
+            continue
+        t = index[s:e, None].astype(np.float64)
+        left, right = (index[s - 1], values[s - 1]), (index[e], values[e])
+        nxt = known[known > e]
+        line[s:e] = interpolate(t, None, left, right)
+        after[s:e] = interpolate(t, (index[nxt[0]], values[nxt[0]]) if nxt.size else None, left, right)
+    return [line, after]
+
+
 def pose_usable(pos: np.ndarray, quat: np.ndarray) -> bool:
     """Leg segments present, within 1 km of the origin, with quaternions of norm 0.9-1.1."""
     p, q = pos[_LEG_S], quat[_LEG_S]
@@ -99,12 +142,15 @@ def pose_usable(pos: np.ndarray, quat: np.ndarray) -> bool:
 
 
 class _Row:
-    __slots__ = ("index", "angles", "pos", "quat", "state")
+    __slots__ = ("index", "angles", "pos", "quat", "flex", "from_pose", "state")
 
-    def __init__(self, index, angles, pos, quat, state):
+    def __init__(self, index, angles, pos, quat, flex, from_pose, state):
         self.index, self.angles, self.pos, self.quat, self.state = index, angles, pos, quat, state
+        self.flex, self.from_pose = flex, from_pose
 
 
+# channels: joint angles, segment pose, hip and knee flexion (received or from the pose)
+_ANGLES, _POSE, _FLEX = 0, 1, 2
 # channel states in _Row.state[c]: 0 missing (may still be filled), 1 received, 2 filled, 3 unfillable
 _MISSING, _OK, _FILLED, _DEAD = 0, 1, 2, 3
 
@@ -120,12 +166,19 @@ class FrameBuffer:
         Frames kept in memory (the analysis window).
     spool : binary file, optional
         Every kept frame is appended to it as a :data:`FRAME_DTYPE` record.
+    pose_flexion_tol_deg : float or None, default=0.5
+        Largest difference between received and pose-computed flexion for the
+        two to count as agreeing (None: never use the pose for lost angles).
     """
 
-    def __init__(self, max_gap_frames: int = 6, history_frames: int = 2400, spool: BinaryIO | None = None):
+    def __init__(self, max_gap_frames: int = 6, history_frames: int = 2400, spool: BinaryIO | None = None,
+                 pose_flexion_tol_deg: float | None = 0.5):
         self.max_gap_frames = max_gap_frames
         self.history_frames = history_frames
         self.spool = spool
+        self.pose_flexion_tol_deg = pose_flexion_tol_deg
+        self._agreeing = 0  # consecutive frames with both messages whose flexion agreed
+        self.first_sample: int | None = None  # sample counter of frame index 0
         self._cap = 2 * history_frames
         self._data = np.zeros(self._cap, dtype=FRAME_DTYPE)
         self._n = 0
@@ -133,9 +186,10 @@ class FrameBuffer:
         self._last_index: int | None = None
         self._last_sample: int | None = None
         self._offset = 0
-        self._valid: list[tuple[int, np.ndarray] | None] = [None, None]  # last received (index, values) per channel
-        self._before: list[tuple[int, np.ndarray] | None] = [None, None]  # the one received before it
-        self._counts = {"frames": 0, "filled_angles": 0, "filled_pose": 0, "dropped": 0, "breaks": 0}
+        self._valid: list[tuple[int, np.ndarray] | None] = [None] * 3  # last received (index, values) per channel
+        self._before: list[tuple[int, np.ndarray] | None] = [None] * 3  # the one received before it
+        self._counts = {"frames": 0, "filled_angles": 0, "filled_pose": 0, "filled_flexion": 0,
+                        "flexion_from_pose": 0, "dropped": 0, "breaks": 0}
         self.total = 0
 
     @property
@@ -152,20 +206,38 @@ class FrameBuffer:
         index = sample + self._offset if self._last_index is not None else 0
         if self._last_index is None:
             self._offset = -sample
+            self.first_sample = sample
         self._last_sample = sample
         if self._last_index is not None:
             missing = index - self._last_index - 1
             if 0 < missing <= self.max_gap_frames:
                 for k in range(self._last_index + 1, index):
-                    self._pending.append(_Row(k, None, None, None, [_MISSING, _MISSING]))
+                    self._pending.append(_Row(k, None, None, None, None, False, [_MISSING] * 3))
         self._last_index = index
         angles_ok = angles_usable(angles)
         pose_ok = pose_usable(pos, quat)
-        row = _Row(index, angles, pos, quat, [_OK if angles_ok else _MISSING, _OK if pose_ok else _MISSING])
+        flex, from_pose = self._flexion(angles, quat, angles_ok, pose_ok)
+        oks = (angles_ok, pose_ok, flex is not None)
+        row = _Row(index, angles, pos, quat, flex, from_pose, [_OK if ok else _MISSING for ok in oks])
         self._pending.append(row)
-        for c, ok in enumerate((angles_ok, pose_ok)):
+        for c, ok in enumerate(oks):
             self._resolve(c, index, ok, row)
         return self._finalise(final=False)
+
+    def _flexion(self, angles: np.ndarray, quat: np.ndarray, angles_ok: bool, pose_ok: bool):
+        """The frame's hip and knee flexion and whether it comes from the pose (None: neither message has it)."""
+        tol = self.pose_flexion_tol_deg
+        if angles_ok:
+            flex = angles[_LEG_J, 2].astype(np.float64)
+            if pose_ok and tol is not None:
+                agree = np.abs(leg_flexion_from_pose(quat) - flex).max() <= tol
+                self._agreeing = self._agreeing + 1 if agree else 0
+            return flex, False
+        if pose_ok and tol is not None and self._agreeing >= AGREE_FRAMES:
+            flex = leg_flexion_from_pose(quat)
+            if flexion_usable(flex):
+                return flex, True
+        return None, False
 
     def flush(self) -> int:
         """End of stream: frames still waiting for a channel are dropped; return frames made final."""
@@ -174,8 +246,10 @@ class FrameBuffer:
         return self._finalise(final=True)
 
     def _values(self, row: _Row, c: int) -> np.ndarray:
-        if c == 0:
+        if c == _ANGLES:
             return row.angles.reshape(-1)
+        if c == _FLEX:
+            return row.flex
         return np.concatenate([row.pos.reshape(-1), row.quat.reshape(-1)])
 
     def _resolve(self, c: int, index: int, ok: bool, row: _Row) -> None:
@@ -197,7 +271,9 @@ class FrameBuffer:
                 r.state[c] = _DEAD
 
     def _fill(self, r: _Row, c: int, values: np.ndarray) -> None:
-        if c == 0:
+        if c == _FLEX:
+            r.flex = values
+        elif c == _ANGLES:
             keep = r.angles
             r.angles = values.reshape(N_JOINT, 3).astype(np.float32)
             if keep is not None:  # joints that did arrive stay as received
@@ -227,8 +303,12 @@ class FrameBuffer:
             self._n = keep
         rec = self._data[self._n]
         rec["index"] = row.index
-        rec["filled"] = (FILLED_ANGLES if row.state[0] == _FILLED else 0) | (FILLED_POSE if row.state[1] == _FILLED else 0)
+        rec["filled"] = ((FILLED_ANGLES if row.state[_ANGLES] == _FILLED else 0)
+                         | (FILLED_POSE if row.state[_POSE] == _FILLED else 0)
+                         | (FILLED_FLEXION if row.state[_FLEX] == _FILLED else 0)
+                         | (FLEXION_FROM_POSE if row.from_pose else 0))
         rec["angles"] = np.nan_to_num(row.angles, nan=0.0)
+        rec["angles"][_LEG_J, 2] = row.flex
         rec["pos"] = np.nan_to_num(row.pos, nan=0.0)
         quat = row.quat.copy()
         quat[~np.isfinite(quat).all(axis=1)] = (1.0, 0.0, 0.0, 0.0)
@@ -238,6 +318,8 @@ class FrameBuffer:
         self._counts["frames"] += 1
         self._counts["filled_angles"] += bool(rec["filled"] & FILLED_ANGLES)
         self._counts["filled_pose"] += bool(rec["filled"] & FILLED_POSE)
+        self._counts["filled_flexion"] += bool(rec["filled"] & FILLED_FLEXION)
+        self._counts["flexion_from_pose"] += bool(rec["filled"] & FLEXION_FROM_POSE)
         if self.spool is not None:
             self.spool.write(self._data[self._n - 1:self._n].tobytes())
 

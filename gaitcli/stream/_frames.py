@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from gaitcli.io.mvnx_writer import JOINTS, SEGMENTS
+from gaitcli.kinematics import JOINTS as LEG_JOINTS
 from gaitcli.stream._protocol import Items, point_segment
 
 N_SEGMENTS = len(SEGMENTS)
@@ -42,6 +43,36 @@ def pose_arrays(items: Items | None) -> tuple[np.ndarray, np.ndarray]:
         pos[seg[ok]] = items.values[ok, :3]
         quat[seg[ok]] = items.values[ok, 3:7]
     return pos, quat
+
+
+#: Hip and knee of each leg in :mod:`gaitcli.kinematics` order (left hip, left knee, right hip, right knee).
+FLEXION_JOINTS: tuple[str, ...] = tuple(j for pair in LEG_JOINTS.values() for j in pair)
+_FLEX_PARENT = np.array([SEGMENTS.index(JOINTS[j][0]) for j in FLEXION_JOINTS])
+_FLEX_CHILD = np.array([SEGMENTS.index(JOINTS[j][1]) for j in FLEXION_JOINTS])
+_FLEX_SIGN = np.array([-1.0 if j.endswith("Knee") else 1.0 for j in FLEXION_JOINTS])
+
+
+def leg_flexion_from_pose(quat: np.ndarray) -> np.ndarray:
+    """Hip and knee flexion (degrees, :data:`FLEXION_JOINTS` order) from the segment quaternions (23, 4).
+
+    MVN's ``jointAngle`` is the ZXY decomposition (ISB) of the child
+    segment's orientation relative to its parent, in joint axes whose Z is
+    the segments' lateral axis (MVN segment -Y).  The Z angle of
+    ``R = R_parent^T R_child`` is ``atan2(-x_p . z_c, z_p . z_c)`` with
+    ``x_p, z_p`` the parent's and ``z_c`` the child's axes (columns of the
+    rotation matrices); MVN reports hip flexion as that angle and knee
+    flexion as its negative (flexion positive for both).  On a real MVN
+    Studio 4.2.4 export this reproduces the file's hip and knee flexion
+    within 1e-4 deg (``tests/test_stream_protocol.py``).
+    """
+    q = np.asarray(quat, dtype=np.float64)
+    w, x, y, z = (q[..., _FLEX_PARENT, k] for k in range(4))
+    xp = np.stack([1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)], axis=-1)
+    zp = np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], axis=-1)
+    w, x, y, z = (q[..., _FLEX_CHILD, k] for k in range(4))
+    zc = np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], axis=-1)
+    angle = np.degrees(np.arctan2(-np.einsum("...i,...i->...", xp, zc), np.einsum("...i,...i->...", zp, zc)))
+    return _FLEX_SIGN * angle
 
 
 def _joint_rows(parent: np.ndarray, child: np.ndarray, base: int) -> np.ndarray:

@@ -31,7 +31,9 @@ from gaitcli.io.mvnx_writer import JOINTS, SEGMENTS
 from gaitcli.recording import LEG_SEGMENTS, Recording, RecordingMeta
 from gaitcli.stream import _pipeline as pipe
 from gaitcli.stream._assemble import FrameAssembler, StreamFrame
-from gaitcli.stream._buffer import FILLED_ANGLES, FrameBuffer
+from gaitcli.kinematics import FLEXION
+from gaitcli.kinematics import JOINTS as LEG_JOINTS
+from gaitcli.stream._buffer import FILLED_FLEXION, FLEXION_FROM_POSE, FrameBuffer, alternative_fills
 from gaitcli.stream._frames import joint_angle_array, pose_arrays
 from gaitcli.stream._protocol import parse_datagram
 
@@ -61,8 +63,14 @@ class LiveOptions:
     max_gap_s : float, default=0.05
         Longest gap of a channel that is interpolated (longer gaps break cycles).
     max_filled : float, default=0.5
-        A cycle with a larger share of interpolated joint-angle frames is not
-        assessable.
+        A cycle with a larger share of frames with interpolated hip and knee
+        flexion is not assessable.
+    max_gap_effect : float, default=0.1
+        A cycle is not assessable when filling its interpolated flexion another
+        way (:func:`~gaitcli.stream._buffer.alternative_fills`) changes its own
+        APD by more than this share: lost frames during a fast movement, which
+        no interpolation can restore (README "gait live": measured on the
+        sample data, loss seeds 0-4).
     lookahead_s : float, default=0.6
         Stream time after a cycle's closing heel strike before it is final.
     step_s : float, default=0.2
@@ -90,6 +98,7 @@ class LiveOptions:
     reorder_frames: int = 8
     max_gap_s: float = 0.05
     max_filled: float = 0.5
+    max_gap_effect: float = 0.1
     lookahead_s: float = 0.6
     step_s: float = 0.2
     subject: str = "live"
@@ -114,6 +123,7 @@ class _Leg:
     def __init__(self, window: int):
         self.last_start = -1
         self.samples: deque = deque(maxlen=window or None)
+        self.starts: deque = deque(maxlen=window or None)  # frame index where each of ``samples`` starts
         self.cycles = 0
         self.accepted = 0
         self.apd_trend: deque = deque(maxlen=60)
@@ -244,27 +254,35 @@ class LiveSession:
                 if start <= state.last_start or cycle.end > horizon:
                     continue
                 state.last_start = start
-                row = self._cycle_row(side, state, lc, cycle, win)
+                row = self._cycle_row(side, state, lc, cycle, win, rec)
                 if row is not None:
                     rows.append(row)
         rows.sort(key=lambda r: (r["end_s"], r["side"]))
         return rows
 
-    def _cycle_row(self, side: str, state: _Leg, lc, cycle, win: np.ndarray) -> dict | None:
+    def _cycle_row(self, side: str, state: _Leg, lc, cycle, win: np.ndarray, rec: Recording) -> dict | None:
         o = self.options
         state.cycles += 1
         end_index = int(win["index"][cycle.end - 1]) + 1
-        filled = int(np.count_nonzero(win["filled"][cycle.start:cycle.end] & FILLED_ANGLES))
+        flags = win["filled"][cycle.start:cycle.end]
+        filled = int(np.count_nonzero(flags & FILLED_FLEXION))
         accepted, reason = cycle.accepted, cycle.reason
         if accepted and filled > o.max_filled * (cycle.end - cycle.start):
             accepted, reason = False, f"{filled} of {cycle.end - cycle.start} frames interpolated (lost in the stream)"
+        samples = pipe.cycle_samples(lc, cycle) if accepted else None
+        effect = self._gap_effect(side, rec, win, cycle, samples) if samples is not None else None
+        if effect is not None and effect > o.max_gap_effect:
+            accepted, reason, samples = False, (
+                f"frames lost during a fast movement: filling the {filled} interpolated frames another way changes "
+                f"the cycle's APD by {100 * effect:.0f} % (limit {100 * o.max_gap_effect:.0f} %)"), None
         row = {"type": "cycle", "subject": o.subject, "side": side, "cycle": state.cycles,
                "start_s": int(win["index"][cycle.start]) / self.rate_hz, "end_s": end_index / self.rate_hz}
         row.update(pipe.cycle_summary(lc, cycle))
-        row.update(accepted=accepted, reason=reason, filled_frames=filled)
-        samples = pipe.cycle_samples(lc, cycle) if accepted else None
+        row.update(accepted=accepted, reason=reason, filled_frames=filled,
+                   pose_flexion_frames=int(np.count_nonzero(flags & FLEXION_FROM_POSE)), gap_effect=effect)
         if samples is not None:
             state.samples.append(samples)
+            state.starts.append(int(win["index"][cycle.start]))
             state.accepted += 1
         row.update(lost_frames=self.assembler.stats.lost_frames, model_sha256=self.pipeline.model_sha256,
                    version=self.pipeline.version)
@@ -273,6 +291,26 @@ class LiveSession:
             state.changed |= samples is not None
             return None
         return self._scored(side, [row], list(state.samples), samples is not None)[0]
+
+    def _gap_effect(self, side: str, rec: Recording, win: np.ndarray, cycle, samples) -> float:
+        """Largest relative change of the cycle's APD when its interpolated flexion is filled another way.
+
+        0 when the cycle and the derivative window around it have no
+        interpolated flexion (a lossless stream costs nothing here).
+        """
+        half = self.pipeline.pipeline.derivative.window_frames(self.rate_hz) // 2
+        filled = (win["filled"] & FILLED_FLEXION) > 0
+        if not filled[max(0, cycle.start - half):cycle.end + half].any():
+            return 0.0
+        pad = half + self.buffer.max_gap_frames + 2
+        lo, hi = max(0, cycle.start - pad), min(win.size, cycle.end + pad)
+        flex = np.column_stack([rec.joint_angle(j)[lo:hi, FLEXION] for j in LEG_JOINTS[side]])
+        base = pipe.cycle_apd(self.pipeline, samples)
+        worst = 0.0
+        for alt in alternative_fills(flex, filled[lo:hi], win["index"][lo:hi]):
+            other = pipe.with_flexion(self.pipeline, samples, alt[:, 0], alt[:, 1], cycle.start - lo, self.rate_hz)
+            worst = max(worst, abs(pipe.cycle_apd(self.pipeline, other) - base) / max(base, 1e-300))
+        return worst
 
     # -- scoring ------------------------------------------------------------------------------------------
     def take_job(self) -> ScoreJob | None:
