@@ -181,7 +181,7 @@ def lossy(model: Path, path: Path, seeds: int) -> list[dict]:
 
 def session_result(pipeline, frames) -> dict:
     """Per leg of a session fed ``frames``: the last assessable row (None if none), each scored cycle's
-    samples by its first sample counter, and the cycles marked not assessable for their gaps."""
+    samples by its first sample counter, and why the other cycles were not scored."""
     s = LiveSession(pipeline, LiveOptions())
     rows = [r for f in frames for d in f for r in s.feed(d)] + s.finish()
     first = s.buffer.first_sample if s.buffer else 0
@@ -190,7 +190,18 @@ def session_result(pipeline, frames) -> dict:
         mine = [r for r in rows if r["side"] == side]
         out[side] = {"final": ([r for r in mine if r["assessable"]] or [None])[-1],
                      "cycles": {start + first: smp for start, smp in zip(st.starts, st.samples)},
-                     "gap_rejected": sum("during a fast movement" in (r["reason"] or "") for r in mine)}
+                     "rejected": [r["reason"] for r in mine if not r["accepted"]]}
+    return out
+
+
+def same_cycles(lossy: dict, clean: dict, tolerance: int = 2) -> list | None:
+    """The lossless samples of the lossy session's scored cycles (start within ``tolerance`` frames)."""
+    out = []
+    for start in lossy:
+        near = [k for k in clean if abs(k - start) <= tolerance]
+        if not near:
+            return None
+        out.append(clean[near[0]])
     return out
 
 
@@ -201,10 +212,12 @@ DEV_SEEDS, HELD_OUT_SEEDS = range(0, 5), range(5, 15)
 def sample_data(tmp: Path, seeds: range) -> None:
     """Part 5: the README model and every test recording of the sample data, lossless and lossy.
 
-    Per leg and loss seed the final APD of the lossy session against the lossless one's (M1), and,
-    when the lossy session marked cycles not assessable for their gaps, also against the lossless
-    APD of the same cycles (M2: what was scored, scored right).  A leg fails when its APD is more
-    than 10 % off with no cycle marked (scored from gapped data silently).
+    Per leg and loss seed: when the lossy session scored the same cycles as the lossless one (starts
+    within 2 frames), its final APD against the lossless one's (M1: the criterion of #21).  When it
+    marked some of them not assessable (each row says why: frames lost during a fast movement, a gap
+    too long to bridge, ...), the final APD of the cycles it scored against the lossless APD of the
+    same cycles (M2: what was scored, scored right), and M1 for information.  A leg fails when the
+    same cycles were scored and M1 > 10 % (scored from gapped data silently), or M2 > 10 %.
     """
     data = ROOT / "gaitcli" / "sample_data"
     model = tmp / "zeni.gaitref"
@@ -228,41 +241,44 @@ def sample_data(tmp: Path, seeds: range) -> None:
             split = "dev" if seed in DEV_SEEDS else "held-out"
             lossy = session_result(pipeline, impair(frame_datagrams(rec), loss=0.3, reorder=0.05, seed=seed))
             for side, leg in lossy.items():
-                st = stats.setdefault((split, kind), {"legs": 0, "na": 0, "m1": [], "m2": [], "marked": 0,
-                                                      "silent_fail": 0, "flips": 0, "cycles_rejected": 0})
+                st = stats.setdefault((split, kind), {"legs": 0, "na": 0, "m1_same": [], "m1_marked": [], "m2": [],
+                                                      "fast": 0, "other": 0, "flips": 0})
                 st["legs"] += 1
-                st["cycles_rejected"] += leg["gap_rejected"]
+                st["fast"] += sum("during a fast movement" in r for r in leg["rejected"])
+                st["other"] += sum("during a fast movement" not in r for r in leg["rejected"])
                 if leg["final"] is None:
                     st["na"] += 1
                     continue
                 base = clean[side]["final"]
                 m1 = abs(leg["final"]["apd"] / base["apd"] - 1)
-                st["m1"].append(m1)
                 st["flips"] += leg["final"]["label"] != base["label"]
-                if leg["gap_rejected"]:
-                    st["marked"] += 1
-                    same = [clean[side]["cycles"].get(k) for k in leg["cycles"]]
-                    if all(x is not None for x in same):
-                        apd = pipe.score(pipeline, pipe.join_samples(same, "live"), subject="live", side=side,
-                                         files=("stream",)).apd
-                        st["m2"].append(abs(leg["final"]["apd"] / apd - 1))
-                elif m1 > 0.1:
-                    st["silent_fail"] += 1
+                same = same_cycles(leg["cycles"], clean[side]["cycles"])
+                if same is not None and len(same) == len(clean[side]["cycles"]):
+                    st["m1_same"].append(m1)
+                    continue
+                st["m1_marked"].append(m1)
+                if same is not None:
+                    apd = pipe.score(pipeline, pipe.join_samples(same, "live"), subject="live", side=side,
+                                     files=("stream",)).apd
+                    st["m2"].append(abs(leg["final"]["apd"] / apd - 1))
     print(f"sample data, {legs} legs of {legs // 2} test recordings, live (--window 0) against gait score of the file:")
     print(f"  APD relative difference: max {max(rel):.1e}, median {np.median(rel):.1e} (goal < 1 %); "
           f"labels equal on {labels} of {legs}")
     if stats:
-        print(f"  30 % loss + 5 % reorder, seeds {seeds.start}-{seeds.stop - 1} (dev {DEV_SEEDS.start}-{DEV_SEEDS.stop - 1} "
-              f"chose max_gap_effect; the rest held out); M1 = |lossy / lossless final APD - 1|; legs with cycles "
-              "marked not assessable for their gaps also M2 = against the lossless APD of the same cycles")
+        print(f"  30 % loss + 5 % reorder, seeds {seeds.start}-{seeds.stop - 1} (seeds {DEV_SEEDS.start}-"
+              f"{DEV_SEEDS.stop - 1} chose max_gap_effect, the rest are held out); M1 = |lossy / lossless final APD - 1| "
+              "when the same cycles were scored; M2 = against the lossless APD of the same cycles when the lossy "
+              "session marked some not assessable")
+
+    def pct(v):
+        v = np.asarray(v)
+        return f"{np.sum(v <= 0.1)} of {v.size} within 10 %" + (f" (max {100 * v.max():.1f} %)" if v.size else "")
+
     for (split, kind), st in sorted(stats.items()):
-        m1, m2 = np.array(st["m1"]), np.array(st["m2"])
-        print(f"  {split:8s} {kind:8s}: {st['legs']} legs, {len(m1)} scored ({st['na']} not assessable), "
-              f"{st['cycles_rejected']} cycles marked not assessable for gaps; M1 within 10 %: {np.sum(m1 <= 0.1)} of "
-              f"{m1.size} (median {100 * np.median(m1):.1f} %, max {100 * m1.max():.1f} %); legs with marked cycles: "
-              f"{st['marked']}, M2 within 10 %: {np.sum(m2 <= 0.1)} of {m2.size}"
-              + (f" (max {100 * m2.max():.1f} %)" if m2.size else "")
-              + f"; off by > 10 % with no cycle marked: {st['silent_fail']}; labels changed {st['flips']}")
+        print(f"  {split:8s} {kind:8s}: {st['legs']} legs, {st['na']} not assessable (fewer than 3 cycles "
+              f"left); cycles not scored: {st['fast']} frames lost during a fast movement, {st['other']} other "
+              f"reasons; same cycles as lossless: {len(st['m1_same'])} legs, M1 {pct(st['m1_same'])}; cycles marked: "
+              f"{len(st['m1_marked'])} legs, M2 {pct(st['m2'])}, M1 {pct(st['m1_marked'])}; labels changed {st['flips']}")
 
 
 def main() -> None:

@@ -28,6 +28,7 @@ from gaitcli.pipeline import Pipeline
 from gaitcli.samples import collect_samples
 from gaitcli.stream import LiveOptions, LiveSession, frame_datagrams, impair, load_pipeline, parse_datagram, read_for_stream
 from gaitcli.stream._frames import joint_angle_array, pose_arrays
+from gaitcli.stream import _pipeline as pipe
 from gaitcli.stream._protocol import JOINT_ANGLES, POSE, Items
 
 REPO = Path(__file__).resolve().parents[1]
@@ -181,12 +182,26 @@ def test_lossy_stream_completes_reports_losses_and_gaps(setup):
         assert r["assessable"] == (r["apd"] is not None) or not r["accepted"]
     assert sum(r["filled_frames"] for r in rows) > 100
     assert all(r["lost_frames"] <= st.lost_frames for r in rows)
-    # #21 asks for the final APD within 10 % of the lossless stream's; on this seed one leg is 10.6 % off
-    # (normal APDs sit near the velocity noise, which 30 % interpolated frames move; README "gait live")
+    # #21: the final APD within 10 % of the lossless stream's, or the affected cycles marked not assessable
+    # (then what was scored within 10 % of the lossless APD of the same cycles); loss seed 5 is not one of
+    # the seeds (0-4) that chose LiveOptions.max_gap_effect
+    assert st.frames > 0 and session.buffer.stats.flexion_from_pose > 100  # lost type 20, pose arrived
     for side in ("left", "right"):
         final = [r for r in rows if r["side"] == side and r["assessable"]][-1]
         lossless = [r for r in ref if r["side"] == side and r["assessable"]][-1]
-        assert final["apd"] == pytest.approx(lossless["apd"], rel=0.15)
+        mine, theirs = session.legs[side], clean.legs[side]
+        shift = session.buffer.first_sample - clean.buffer.first_sample
+        same = [next((s for k, s in zip(theirs.starts, theirs.samples) if abs(k - start - shift) <= 2), None)
+                for start in mine.starts]
+        assert all(s is not None for s in same)  # every scored cycle is one the lossless stream scored
+        if len(same) == len(theirs.samples):
+            assert final["apd"] == pytest.approx(lossless["apd"], rel=0.10)
+        else:
+            skipped = [r for r in rows if r["side"] == side and not r["accepted"]]
+            assert len(skipped) >= len(theirs.samples) - len(same) and all(r["reason"] for r in skipped)
+            scored_right = pipe.score(pipeline, pipe.join_samples(same, "S4"), subject="S4", side=side,
+                                      files=("stream",)).apd
+            assert final["apd"] == pytest.approx(scored_right, rel=0.10)
 
 
 @pytest.mark.slow

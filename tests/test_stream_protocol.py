@@ -10,8 +10,10 @@ import pytest
 
 from gaitcli.io.mvnx_writer import JOINTS
 from gaitcli.stream._assemble import FrameAssembler
-from gaitcli.stream._buffer import FILLED_ANGLES, FrameBuffer, interpolate
-from gaitcli.stream._frames import joint_angle_array, joint_point_ids, pose_arrays
+from gaitcli.stream._buffer import (
+    AGREE_FRAMES, FILLED_ANGLES, FILLED_FLEXION, FLEXION_FROM_POSE, FrameBuffer, alternative_fills, interpolate,
+)
+from gaitcli.stream._frames import FLEXION_JOINTS, joint_angle_array, joint_point_ids, leg_flexion_from_pose, pose_arrays
 from gaitcli.stream._protocol import (
     HEADER, JOINT_ANGLES, POSE, Items, Rejected, Skipped, TimeCode, encode_items, encode_timecode, parse_datagram,
 )
@@ -173,6 +175,82 @@ def test_buffer_fills_short_gaps_with_the_parabola_and_breaks_long_ones():
         assert abs(got[i] - knee[i]) < 0.15  # the parabola stays within 0.15 deg of the true curve
     assert int(np.count_nonzero(w["filled"] & FILLED_ANGLES)) == 2
     assert buf.stats.breaks == 1
+    assert buf.stats.flexion_from_pose == 0  # identity quaternions disagree with the angles: never used
+
+
+@pytest.mark.parametrize("name", ["standing_mvnstudio424_v3.mvnx", "sample"])
+def test_flexion_from_the_pose_is_mvns_joint_angle(name):
+    """Hip and knee flexion from the segment quaternions equal the file's jointAngle flexion (MVN's ZXY)."""
+    from pathlib import Path
+
+    from conftest import real_file
+
+    from gaitcli.io.mvnx import read_mvnx
+    from gaitcli.io.mvnx_writer import SEGMENTS
+
+    path = (Path(__file__).resolve().parents[1] / "gaitcli/sample_data/test/S6_normal/S6_c129.mvnx.gz"
+            if name == "sample" else real_file(name))
+    rec = read_mvnx(path, segments=SEGMENTS)
+    quat = np.stack([rec.orientations[s] for s in SEGMENTS], axis=1)
+    flex = np.stack([rec.joint_angle(j)[:, 2] for j in FLEXION_JOINTS], axis=1)
+    assert np.abs(leg_flexion_from_pose(quat) - flex).max() < 1e-3  # degrees; the files print 6 decimals
+    assert np.ptp(flex) > 5 or name != "sample"
+
+
+def sagittal_frame(hip: float, knee: float):
+    """Angles and pose of a frame whose legs move in the sagittal plane only (thigh pitch -hip, shank knee - hip)."""
+    from gaitcli.io.mvnx_writer import SEGMENTS
+
+    ang = np.zeros((22, 3), np.float32)
+    quat = np.tile(np.float32([1, 0, 0, 0]), (23, 1))
+    for side in ("Left", "Right"):
+        ang[list(JOINTS).index(f"j{side}Hip"), 2] = hip
+        ang[list(JOINTS).index(f"j{side}Knee"), 2] = knee
+        for seg, pitch in ((f"{side}UpperLeg", -hip), (f"{side}LowerLeg", knee - hip)):
+            half = np.radians(pitch) / 2
+            quat[SEGMENTS.index(seg)] = (np.cos(half), 0.0, np.sin(half), 0.0)
+    return ang, np.zeros((23, 3), np.float32), quat
+
+
+def test_buffer_takes_lost_flexion_from_the_pose_once_the_two_agree():
+    t = np.arange(60)
+    hip, knee = 10 + 25 * np.sin(2 * np.pi * t / 30), 35 + 30 * np.sin(2 * np.pi * t / 30 + 1)
+    angles_lost, both_lost = {3, 20, 21, 40}, {50}
+    buf = FrameBuffer(max_gap_frames=3, history_frames=100)
+    for i in t:
+        if i in both_lost:
+            continue
+        ang, pos, quat = sagittal_frame(hip[i], knee[i])
+        if i in angles_lost:
+            ang[:] = np.nan
+        buf.push(int(i), ang, pos, quat)
+    buf.flush()
+    w = buf.window()
+    assert list(w["index"]) == list(t)
+    got = w["angles"][:, [list(JOINTS).index(j) for j in FLEXION_JOINTS], 2]
+    flags = w["filled"]
+    # frame 3 comes after only 3 frames with both messages (< AGREE_FRAMES): interpolated, like frame 50
+    assert AGREE_FRAMES > 3
+    assert [int(i) for i in t if flags[i] & FILLED_FLEXION] == [3, 50]
+    assert [int(i) for i in t if flags[i] & FLEXION_FROM_POSE] == [20, 21, 40]
+    assert all(flags[i] & FILLED_ANGLES for i in (3, 20, 21, 40, 50))
+    truth = np.column_stack([hip, knee, hip, knee])
+    assert np.abs(got[[20, 21, 40]] - truth[[20, 21, 40]]).max() < 1e-3  # from the pose: exact up to float32
+    assert 1e-3 < np.abs(got[3] - truth[3]).max() < 0.5  # the parabola: close, not exact
+    assert buf.stats.flexion_from_pose == 3 and buf.stats.filled_flexion == 2
+
+
+def test_alternative_fills_are_the_line_and_the_parabola_through_the_next_frame():
+    t = np.arange(12)
+    values = np.column_stack([2 + 0.5 * t - 0.1 * t**2, -1.0 + 0.3 * t])
+    filled = np.zeros(12, bool)
+    filled[[5, 6, 11]] = True
+    line, after = alternative_fills(values, filled, t)
+    np.testing.assert_allclose(after, values, atol=1e-12)  # a parabola through 4, 7, 8 is the quadratic itself
+    expect = values[4] + (t[5:7, None] - 4) / 3 * (values[7] - values[4])
+    np.testing.assert_allclose(line[5:7], expect, atol=1e-12)
+    assert abs(line[5, 0] - values[5, 0]) > 0.1  # the straight line cuts the curve (first column is curved)
+    np.testing.assert_array_equal(line[11], values[11])  # a gap at the end keeps its values
 
 
 def mutate(data: bytes, rng) -> bytes:
