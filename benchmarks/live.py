@@ -16,15 +16,18 @@ same run (3 subjects x 2 cadences x 8 cycles, ``--events zeni --phases contacts 
 3. **Real time over UDP.**  ``gait stream --speed 1`` to ``gait live`` on loopback at 240 Hz; the
    CPU of the ``gait live`` process while the stream runs, from ``/proc`` (Linux).
 4. **Loss** (``--loss-seeds N``): the 120 Hz trial with 30 % of datagrams dropped and 5 % reordered,
-   final APD per leg against the lossless stream's, and the frames interpolated.
+   final APD per leg against the lossless stream's, the frames whose joint angles were lost, and of
+   those how many got their hip and knee flexion from the pose and how many were interpolated.
 
 5. **Sample data** (``--sample-seeds N``): the reference of the README walk-through (``gait train
    gaitcli/sample_data/reference --events zeni --phases contacts``); every test recording of
    ``gaitcli/sample_data/test`` streamed in process with ``--window 0``: the final APD and label per
-   leg against ``gait score`` of the file, then N lossy runs (30 % drop, 5 % reorder) against the
-   lossless stream, per kind of subject (normal / abnormal).
+   leg against ``gait score`` of the file, then N lossy runs (30 % drop, 5 % reorder, loss seeds
+   0..N-1) against the lossless stream, per kind of subject (normal / abnormal), with the dev seeds
+   (0-4, which chose ``LiveOptions.max_gap_effect``) and the held-out seeds (5+) reported apart.
 
-Run: ``python benchmarks/live.py [--cycles 20] [--loss-seeds 3] [--sample-seeds 3]`` (about 1-2 minutes on 2 cores).
+Run: ``python benchmarks/live.py [--cycles 20] [--loss-seeds 3] [--sample-seeds 3]`` (about 1-2 minutes on 2 cores);
+``python benchmarks/live.py --only-sample-data --sample-seeds 15`` runs part 5 alone (about 2 minutes).
 ``--identifiability-kmeans N`` measures a proposed change to :mod:`gaitcli.identifiability` (not
 made there): its RBF regression's k-means centres fitted on at most N evenly strided states
 (monkeypatched in this process only, so it changes parts 1, 2 and 4, not the UDP run).
@@ -175,7 +178,8 @@ def lossy(model: Path, path: Path, seeds: int) -> list[dict]:
     for seed in range(seeds):
         apd, s = run(impair(frame_datagrams(rec), loss=0.3, reorder=0.05, seed=seed))
         out.append({"seed": seed, "clean": clean, "lossy": apd, "lost": s.assembler.stats.lost_frames,
-                    "filled": s.buffer.stats.filled_angles, "frames": rec.n_frames})
+                    "filled": s.buffer.stats.filled_angles, "from_pose": s.buffer.stats.flexion_from_pose,
+                    "interpolated": s.buffer.stats.filled_flexion, "frames": rec.n_frames})
     return out
 
 
@@ -347,7 +351,8 @@ def main() -> None:
                     parts.append(f"{side} {a:.4g} -> {b:.4g} ({100 * (b / a - 1):+.1f} %)" if a and b
                                  else f"{side} {a} -> {b}")
                 print(f"  seed {row['seed']}: {'; '.join(parts)}; lost {row['lost']} of {row['frames']} frames, "
-                      f"{row['filled']} frames with interpolated joint angles")
+                      f"{row['filled']} without joint angles: flexion from the pose {row['from_pose']}, "
+                      f"interpolated {row['interpolated']}")
             print(f"  {within} of {legs} legs within 10 % of the lossless APD (goal: all)")
         if args.sample_seeds >= 0:
             sample_data(tmp, range(args.sample_first_seed, args.sample_first_seed + args.sample_seeds))

@@ -27,6 +27,7 @@ does not grow with the session's length.
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 from typing import BinaryIO
 
@@ -134,11 +135,18 @@ def alternative_fills(values: np.ndarray, filled: np.ndarray, index: np.ndarray)
 
 def pose_usable(pos: np.ndarray, quat: np.ndarray) -> bool:
     """Leg segments present, within 1 km of the origin, with quaternions of norm 0.9-1.1."""
-    p, q = pos[_LEG_S], quat[_LEG_S]
+    p, q = pos[_LEG_S], quat[_LEG_S].astype(np.float64)
     if not (np.isfinite(p).all() and np.isfinite(q).all()):
         return False
-    norm = np.linalg.norm(q.astype(np.float64), axis=1)
-    return bool(np.abs(p).max() < 1000.0 and np.all(np.abs(norm - 1.0) < 0.1))
+    norm2 = np.einsum("ij,ij->i", q, q)  # 0.9 < |q| < 1.1
+    return bool(np.abs(p).max() < 1000.0 and np.all((norm2 > 0.81) & (norm2 < 1.21)))
+
+
+def _store_finite(out: np.ndarray, values: np.ndarray) -> None:
+    """``out[...] = values`` with NaN as 0 and infinities as the largest floats (``np.nan_to_num``)."""
+    out[...] = values
+    if not np.isfinite(out).all():
+        out[...] = np.nan_to_num(values, nan=0.0)
 
 
 class _Row:
@@ -177,7 +185,8 @@ class FrameBuffer:
         self.history_frames = history_frames
         self.spool = spool
         self.pose_flexion_tol_deg = pose_flexion_tol_deg
-        self._agreeing = 0  # consecutive frames with both messages whose flexion agreed
+        # the last AGREE_FRAMES frames with both messages: [received flexion, quaternions, agreed (None: not checked)]
+        self._both: deque = deque(maxlen=AGREE_FRAMES)
         self.first_sample: int | None = None  # sample counter of frame index 0
         self._cap = 2 * history_frames
         self._data = np.zeros(self._cap, dtype=FRAME_DTYPE)
@@ -230,14 +239,25 @@ class FrameBuffer:
         if angles_ok:
             flex = angles[_LEG_J, 2].astype(np.float64)
             if pose_ok and tol is not None:
-                agree = np.abs(leg_flexion_from_pose(quat) - flex).max() <= tol
-                self._agreeing = self._agreeing + 1 if agree else 0
+                self._both.append([flex, quat, None])
             return flex, False
-        if pose_ok and tol is not None and self._agreeing >= AGREE_FRAMES:
+        if pose_ok and tol is not None and self._pose_agrees(tol):
             flex = leg_flexion_from_pose(quat)
             if flexion_usable(flex):
                 return flex, True
         return None, False
+
+    def _pose_agrees(self, tol: float) -> bool:
+        """The last :data:`AGREE_FRAMES` frames with both messages agree (checked when first needed, so a
+        stream that loses nothing never pays for the check)."""
+        if len(self._both) < AGREE_FRAMES:
+            return False
+        for entry in self._both:
+            if entry[2] is None:
+                entry[2] = bool(np.abs(leg_flexion_from_pose(entry[1]) - entry[0]).max() <= tol)
+            if not entry[2]:
+                return False
+        return True
 
     def flush(self) -> int:
         """End of stream: frames still waiting for a channel are dropped; return frames made final."""
@@ -307,12 +327,13 @@ class FrameBuffer:
                          | (FILLED_POSE if row.state[_POSE] == _FILLED else 0)
                          | (FILLED_FLEXION if row.state[_FLEX] == _FILLED else 0)
                          | (FLEXION_FROM_POSE if row.from_pose else 0))
-        rec["angles"] = np.nan_to_num(row.angles, nan=0.0)
+        _store_finite(rec["angles"], row.angles)
         rec["angles"][_LEG_J, 2] = row.flex
-        rec["pos"] = np.nan_to_num(row.pos, nan=0.0)
-        quat = row.quat.copy()
-        quat[~np.isfinite(quat).all(axis=1)] = (1.0, 0.0, 0.0, 0.0)
-        rec["quat"] = quat
+        _store_finite(rec["pos"], row.pos)
+        rec["quat"] = row.quat
+        absent = ~np.isfinite(rec["quat"]).all(axis=1)
+        if absent.any():
+            rec["quat"][absent] = (1.0, 0.0, 0.0, 0.0)
         self._n += 1
         self.total += 1
         self._counts["frames"] += 1

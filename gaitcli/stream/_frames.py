@@ -47,13 +47,14 @@ def pose_arrays(items: Items | None) -> tuple[np.ndarray, np.ndarray]:
 
 #: Hip and knee of each leg in :mod:`gaitcli.kinematics` order (left hip, left knee, right hip, right knee).
 FLEXION_JOINTS: tuple[str, ...] = tuple(j for pair in LEG_JOINTS.values() for j in pair)
-_FLEX_PARENT = np.array([SEGMENTS.index(JOINTS[j][0]) for j in FLEXION_JOINTS])
-_FLEX_CHILD = np.array([SEGMENTS.index(JOINTS[j][1]) for j in FLEXION_JOINTS])
+_FLEX_SEGS = sorted({SEGMENTS.index(s) for j in FLEXION_JOINTS for s in JOINTS[j]})
+_FLEX_PARENT = np.array([_FLEX_SEGS.index(SEGMENTS.index(JOINTS[j][0])) for j in FLEXION_JOINTS])
+_FLEX_CHILD = np.array([_FLEX_SEGS.index(SEGMENTS.index(JOINTS[j][1])) for j in FLEXION_JOINTS])
 _FLEX_SIGN = np.array([-1.0 if j.endswith("Knee") else 1.0 for j in FLEXION_JOINTS])
 
 
 def leg_flexion_from_pose(quat: np.ndarray) -> np.ndarray:
-    """Hip and knee flexion (degrees, :data:`FLEXION_JOINTS` order) from the segment quaternions (23, 4).
+    """Hip and knee flexion (degrees, :data:`FLEXION_JOINTS` order) from segment quaternions (..., 23, 4).
 
     MVN's ``jointAngle`` is the ZXY decomposition (ISB) of the child
     segment's orientation relative to its parent, in joint axes whose Z is
@@ -65,14 +66,13 @@ def leg_flexion_from_pose(quat: np.ndarray) -> np.ndarray:
     Studio 4.2.4 export this reproduces the file's hip and knee flexion
     within 1e-4 deg (``tests/test_stream_protocol.py``).
     """
-    q = np.asarray(quat, dtype=np.float64)
-    w, x, y, z = (q[..., _FLEX_PARENT, k] for k in range(4))
-    xp = np.stack([1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)], axis=-1)
-    zp = np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], axis=-1)
-    w, x, y, z = (q[..., _FLEX_CHILD, k] for k in range(4))
-    zc = np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], axis=-1)
-    angle = np.degrees(np.arctan2(-np.einsum("...i,...i->...", xp, zc), np.einsum("...i,...i->...", zp, zc)))
-    return _FLEX_SIGN * angle
+    w, x, y, z = np.moveaxis(np.asarray(quat, dtype=np.float64)[..., _FLEX_SEGS, :], -1, 0)
+    axis_x = np.stack([1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)], axis=-1)
+    axis_z = np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], axis=-1)
+    child_z = axis_z[..., _FLEX_CHILD, :]
+    num = (axis_x[..., _FLEX_PARENT, :] * child_z).sum(axis=-1)
+    den = (axis_z[..., _FLEX_PARENT, :] * child_z).sum(axis=-1)
+    return _FLEX_SIGN * np.degrees(np.arctan2(-num, den))
 
 
 def _joint_rows(parent: np.ndarray, child: np.ndarray, base: int) -> np.ndarray:
