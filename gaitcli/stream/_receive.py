@@ -2,9 +2,7 @@
 
 A thread does nothing but read the socket into a queue, so datagrams are not
 lost in the kernel while a cycle is being scored; the main thread feeds the
-session, prints the rows and redraws the view.  The thread hands over every
-datagram that is waiting at once (MVN sends a frame as several datagrams), so
-the two threads wake once per burst, not once per datagram.  Only the address the user
+session, prints the rows and redraws the view.  Only the address the user
 gives is bound (default 127.0.0.1); nothing is sent.
 """
 
@@ -12,7 +10,6 @@ from __future__ import annotations
 
 import contextlib
 import queue
-import selectors
 import signal
 import socket
 import threading
@@ -51,39 +48,20 @@ def open_socket(bind: str, port: int) -> socket.socket:
     return sock
 
 
-#: Most datagrams handed over in one batch.
-BATCH = 64
-
-
-def _reader(sock: socket.socket, out: queue.SimpleQueue, stop: threading.Event, counts: list[int],
-            latest: list[float | None], max_queue: int) -> None:
-    """Read bursts of datagrams into ``out`` as (arrival, [datagram, ...]).
-
-    ``counts`` is [queued, taken, dropped]; each is written by one thread only
-    (taken by the session loop), so the backlog ``queued - taken`` needs no lock.
-    """
-    sock.setblocking(False)
-    with selectors.DefaultSelector() as sel:
-        sel.register(sock, selectors.EVENT_READ)
-        while not stop.is_set():
-            if not sel.select(0.1):
-                continue
-            batch = []
-            while len(batch) < BATCH:
-                try:
-                    batch.append(sock.recv(65535))
-                except (BlockingIOError, InterruptedError):
-                    break
-                except OSError:
-                    return
-            if not batch:
-                continue
-            latest[0] = arrival = time.perf_counter()
-            if counts[0] - counts[1] + len(batch) > max_queue:  # the session fell far behind: drop, count it
-                counts[2] += len(batch)
-                continue
-            counts[0] += len(batch)
-            out.put((arrival, batch))
+def _reader(sock: socket.socket, out: queue.Queue, stop: threading.Event, dropped: list[int],
+            latest: list[float | None]) -> None:
+    while not stop.is_set():
+        try:
+            data = sock.recv(65535)
+        except socket.timeout:
+            continue
+        except OSError:
+            return
+        latest[0] = time.perf_counter()
+        try:
+            out.put_nowait((time.perf_counter(), data))
+        except queue.Full:
+            dropped[0] += 1
 
 
 class Scorer:
@@ -152,12 +130,12 @@ def run_session(session: LiveSession, sock: socket.socket, *, emit: Callable[[di
     # Ctrl-C (SIGINT) ends the session cleanly even when the process was started with SIGINT ignored, as a
     # background job of a non-interactive shell (`gait live ... &` in a script) is
     default_int = signal.signal(signal.SIGINT, signal.default_int_handler) if main else None
-    inbox: queue.SimpleQueue = queue.SimpleQueue()
+    inbox: queue.Queue = queue.Queue(maxsize=max_queue)
     stop = threading.Event()
-    counts = [0, 0, 0]  # datagrams queued, taken by this loop, dropped because the queue was full
+    overflow = [0]
     start = time.perf_counter()
     latest: list[float | None] = [None]  # the idle clock starts with the first datagram
-    thread = threading.Thread(target=_reader, args=(sock, inbox, stop, counts, latest, max_queue), daemon=True)
+    thread = threading.Thread(target=_reader, args=(sock, inbox, stop, overflow, latest), daemon=True)
     thread.start()
     interrupted = False
     live = None
@@ -175,21 +153,19 @@ def run_session(session: LiveSession, sock: socket.socket, *, emit: Callable[[di
             if duration_s is not None and now - start >= duration_s:
                 break
             try:
-                arrival, batch = inbox.get(timeout=0.05)
+                arrival, data = inbox.get(timeout=0.05)
             except queue.Empty:
-                arrival, batch = now, None
-            if batch is not None:
-                counts[1] += len(batch)
-                for data in batch:
-                    for row in session.feed(data):
-                        emit(row, arrival)
+                arrival, data = now, None
+            if data is not None:
+                for row in session.feed(data):
+                    emit(row, arrival)
             if scorer is not None:
                 for row in scorer.poll():
                     emit(row, time.perf_counter())
             if live is not None and now - shown > 0.25:
                 live.update(render(session))
                 shown = now
-            if batch is None and idle_timeout_s is not None and latest[0] is not None \
+            if data is None and idle_timeout_s is not None and latest[0] is not None \
                     and time.perf_counter() - latest[0] >= idle_timeout_s:
                 break
     except KeyboardInterrupt:
@@ -201,17 +177,16 @@ def run_session(session: LiveSession, sock: socket.socket, *, emit: Callable[[di
             stop.set()
             thread.join()
             while not inbox.empty():  # what arrived before the end still counts
-                arrival, batch = inbox.get_nowait()
-                for data in batch:
-                    for row in session.feed(data):
-                        emit(row, arrival)
+                arrival, data = inbox.get_nowait()
+                for row in session.feed(data):
+                    emit(row, arrival)
             end = time.perf_counter()
             for row in session.finish():
                 emit(row, end)
             if scorer is not None:
                 for row in scorer.drain():
                     emit(row, time.perf_counter())
-            session.assembler.stats.rejected["queue_overflow"] += counts[2]
+            session.assembler.stats.rejected["queue_overflow"] += overflow[0]
             if live is not None:
                 live.update(render(session))
                 live.stop()
