@@ -238,7 +238,7 @@ def render(session: LiveSession) -> Group:
     health = (f"stream {session.rate_hz or '?'} Hz  frames {s.frames}  lost {s.lost_frames}"
               f" ({100.0 * s.lost_frames / seen:.1f} %)" if seen else "stream: waiting for datagrams")
     if b is not None:
-        health += f"  interpolated {b.filled_angles}  dropped {b.dropped}"
+        health += f"  flexion from pose {b.flexion_from_pose}  interpolated {b.filled_flexion}  dropped {b.dropped}"
     bad = sum(s.rejected.values())
     health += f"  late {s.late}  bad datagrams {bad}  other avatars {sum(s.other_avatars.values())}"
     parts = [legs, Text(health)]

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from gaitcli.io.mvnx_writer import SEGMENTS, MvnxFrames, MvnxHeader, write_mvnx
-from gaitcli.stream._buffer import FILLED_ANGLES, FILLED_POSE, FRAME_DTYPE
+from gaitcli.stream._buffer import FILLED_ANGLES, FILLED_FLEXION, FILLED_POSE, FLEXION_FROM_POSE, FRAME_DTYPE
 
 
 def write_record(spool: str | Path, out: str | Path, *, rate_hz: float, subject: str,
@@ -30,7 +30,9 @@ def write_record(spool: str | Path, out: str | Path, *, rate_hz: float, subject:
     frames = np.memmap(spool, dtype=FRAME_DTYPE, mode="r", shape=(n,))
     filled = frames["filled"]
     comment = (f"Recorded by gait live from the MVN network stream: {n} frames, "
-               f"{int(np.count_nonzero(filled & FILLED_ANGLES))} with interpolated joint angles and "
+               f"{int(np.count_nonzero(filled & FILLED_ANGLES))} without received joint angles (interpolated; "
+               f"hip and knee flexion from the segment pose in {int(np.count_nonzero(filled & FLEXION_FROM_POSE))}, "
+               f"interpolated in {int(np.count_nonzero(filled & FILLED_FLEXION))}) and "
                f"{int(np.count_nonzero(filled & FILLED_POSE))} with interpolated segment pose (lost in the stream). "
                f"{note}").strip()
     body = {s: dict((points or {}).get(s, {})) for s in SEGMENTS}
