@@ -205,6 +205,36 @@ def test_lossy_stream_completes_reports_losses_and_gaps(setup):
 
 
 @pytest.mark.slow
+def test_gap_effect_recomputes_the_pipelines_samples_and_marks_what_refilling_moves(setup, monkeypatch):
+    """Refilled with the buffer's own values, a cycle's recomputed (x, u) are the pipeline's: effect exactly 0;
+    refilled with a 5 deg offset, every cycle with interpolated flexion is marked and left out."""
+    from gaitcli.stream import _live
+
+    _, model, path = setup
+    pipeline = load_pipeline(model)
+    rec = read_for_stream(path)
+    frames = list(impair(frame_datagrams(rec), loss=0.3, reorder=0.05, seed=9))
+    monkeypatch.setattr(_live, "alternative_fills", lambda values, filled, index: [values])
+    session = LiveSession(pipeline, LiveOptions())
+    rows = [r for f in frames for d in f for r in session.feed(d)] + session.finish()
+    effects = [r["gap_effect"] for r in rows if r["gap_effect"] is not None]
+    assert len(effects) >= 8 and max(effects) == 0.0
+    assert sum(r["filled_frames"] > 0 for r in rows if r["accepted"]) >= 8  # the check ran on gapped cycles
+
+    def shifted(values, filled, index):
+        out = values.copy()
+        out[filled] += 5.0
+        return [out]
+
+    monkeypatch.setattr(_live, "alternative_fills", shifted)
+    session = LiveSession(pipeline, LiveOptions())
+    rows = [r for f in frames for d in f for r in session.feed(d)] + session.finish()
+    marked = [r for r in rows if "during a fast movement" in (r["reason"] or "")]
+    assert marked and all(r["gap_effect"] > 0.1 and not r["accepted"] for r in marked)
+    assert sum(len(leg.samples) for leg in session.legs.values()) == sum(r["accepted"] for r in rows)
+
+
+@pytest.mark.slow
 def test_deferred_scoring_coalesces_cycles_and_ends_with_the_same_score(setup):
     """When scoring is busy the whole walk, each leg's cycles are scored together at the end, with the same result."""
     from gaitcli.stream._receive import Scorer

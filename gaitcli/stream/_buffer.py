@@ -35,13 +35,11 @@ import numpy as np
 
 from gaitcli.io.mvnx_writer import JOINTS, SEGMENTS
 from gaitcli.kinematics import HIP_RANGE_DEG, KNEE_RANGE_DEG
-from gaitcli.kinematics import JOINTS as LEG_JOINTS
 from gaitcli.recording import LEG_SEGMENTS
 from gaitcli.stream._frames import FLEXION_JOINTS, leg_flexion_from_pose
 
 N_SEG, N_JOINT = len(SEGMENTS), len(JOINTS)
-_LEG_J = [list(JOINTS).index(j) for pair in LEG_JOINTS.values() for j in pair]
-assert tuple(list(JOINTS)[j] for j in _LEG_J) == FLEXION_JOINTS
+_LEG_J = [list(JOINTS).index(j) for j in FLEXION_JOINTS]  # left hip, left knee, right hip, right knee
 _LEG_S = [SEGMENTS.index(s) for s in LEG_SEGMENTS]
 _LO = np.array([HIP_RANGE_DEG[0], KNEE_RANGE_DEG[0]] * 2)  # hip, knee, hip, knee flexion bounds
 _HI = np.array([HIP_RANGE_DEG[1], KNEE_RANGE_DEG[1]] * 2)

@@ -2,13 +2,16 @@
 
 Data flow: datagram -> :func:`~gaitcli.stream._protocol.parse_datagram` ->
 :class:`~gaitcli.stream._assemble.FrameAssembler` (avatar, reassembly,
-reordering, lost frames) -> :class:`~gaitcli.stream._buffer.FrameBuffer` (short
-gaps filled, bounded history, spool for ``--record``) -> every ``step_s`` of
+reordering, lost frames) -> :class:`~gaitcli.stream._buffer.FrameBuffer` (lost
+joint angles' flexion from the pose, short gaps filled, bounded history, spool
+for ``--record``) -> every ``step_s`` of
 stream time the pipeline of ``gait score`` (:mod:`gaitcli.stream._pipeline`) on
 the history window: events, cycles, phases.  A cycle is complete once the
 stream has run ``lookahead_s`` past its closing heel strike (Zeni's peak and
 its low-pass filter are then settled); its samples join the leg's last
-``window`` cycles, which are scored by Algorithm 2.  At the end of the stream
+``window`` cycles, which are scored by Algorithm 2, unless its gaps fall on a
+movement so fast that filling them another way changes its APD by more than
+``max_gap_effect`` (then it is not assessable, and its row says so).  At the end of the stream
 the last window is analysed up to the final frame, as ``gait score`` analyses a
 file up to its end, so with ``window = 0`` (all cycles) the final score of each
 leg is the score ``gait score`` gives the recorded frames.
@@ -28,11 +31,11 @@ import numpy as np
 
 from gaitcli.errors import GaitError
 from gaitcli.io.mvnx_writer import JOINTS, SEGMENTS
+from gaitcli.kinematics import FLEXION
+from gaitcli.kinematics import JOINTS as LEG_JOINTS
 from gaitcli.recording import LEG_SEGMENTS, Recording, RecordingMeta
 from gaitcli.stream import _pipeline as pipe
 from gaitcli.stream._assemble import FrameAssembler, StreamFrame
-from gaitcli.kinematics import FLEXION
-from gaitcli.kinematics import JOINTS as LEG_JOINTS
 from gaitcli.stream._buffer import FILLED_FLEXION, FLEXION_FROM_POSE, FrameBuffer, alternative_fills
 from gaitcli.stream._frames import joint_angle_array, pose_arrays
 from gaitcli.stream._protocol import parse_datagram

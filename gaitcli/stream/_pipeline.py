@@ -14,10 +14,10 @@ from pathlib import Path
 import numpy as np
 
 from gaitcli import __version__
+from gaitcli.apd import cohort_policy_difference
 from gaitcli.cycles import cycle_parameters
 from gaitcli.dataset import InputFile, sha256_file
 from gaitcli.errors import GaitUsageError
-from gaitcli.apd import cohort_policy_difference
 from gaitcli.kinematics import leg_kinematics, two_link_state
 from gaitcli.pipeline import LegCycles, Pipeline
 from gaitcli.recording import Recording
