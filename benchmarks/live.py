@@ -16,15 +16,18 @@ same run (3 subjects x 2 cadences x 8 cycles, ``--events zeni --phases contacts 
 3. **Real time over UDP.**  ``gait stream --speed 1`` to ``gait live`` on loopback at 240 Hz; the
    CPU of the ``gait live`` process while the stream runs, from ``/proc`` (Linux).
 4. **Loss** (``--loss-seeds N``): the 120 Hz trial with 30 % of datagrams dropped and 5 % reordered,
-   final APD per leg against the lossless stream's, and the frames interpolated.
+   final APD per leg against the lossless stream's, the frames whose joint angles were lost, and of
+   those how many got their hip and knee flexion from the pose and how many were interpolated.
 
 5. **Sample data** (``--sample-seeds N``): the reference of the README walk-through (``gait train
    gaitcli/sample_data/reference --events zeni --phases contacts``); every test recording of
    ``gaitcli/sample_data/test`` streamed in process with ``--window 0``: the final APD and label per
-   leg against ``gait score`` of the file, then N lossy runs (30 % drop, 5 % reorder) against the
-   lossless stream, per kind of subject (normal / abnormal).
+   leg against ``gait score`` of the file, then N lossy runs (30 % drop, 5 % reorder, loss seeds
+   0..N-1) against the lossless stream, per kind of subject (normal / abnormal), with the dev seeds
+   (0-4, which chose ``LiveOptions.max_gap_effect``) and the held-out seeds (5+) reported apart.
 
-Run: ``python benchmarks/live.py [--cycles 20] [--loss-seeds 3] [--sample-seeds 3]`` (about 1-2 minutes on 2 cores).
+Run: ``python benchmarks/live.py [--cycles 20] [--loss-seeds 3] [--sample-seeds 3]`` (about 1-2 minutes on 2 cores);
+``python benchmarks/live.py --only-sample-data --sample-seeds 15`` runs part 5 alone (about 2 minutes).
 ``--identifiability-kmeans N`` measures a proposed change to :mod:`gaitcli.identifiability` (not
 made there): its RBF regression's k-means centres fitted on at most N evenly strided states
 (monkeypatched in this process only, so it changes parts 1, 2 and 4, not the UDP run).
@@ -53,6 +56,7 @@ from gaitcli.cli import app  # noqa: E402
 from gaitcli.simulate import simulate_trial, write_trial  # noqa: E402
 from gaitcli.stream import LiveOptions, LiveSession, frame_datagrams, impair, load_pipeline, read_for_stream  # noqa: E402
 from gaitcli.stream import _live  # noqa: E402
+from gaitcli.stream import _pipeline as pipe  # noqa: E402
 from gaitcli.modelfile import jsonable  # noqa: E402
 from gaitcli.stream._protocol import parse_datagram  # noqa: E402
 
@@ -174,25 +178,57 @@ def lossy(model: Path, path: Path, seeds: int) -> list[dict]:
     for seed in range(seeds):
         apd, s = run(impair(frame_datagrams(rec), loss=0.3, reorder=0.05, seed=seed))
         out.append({"seed": seed, "clean": clean, "lossy": apd, "lost": s.assembler.stats.lost_frames,
-                    "filled": s.buffer.stats.filled_angles, "frames": rec.n_frames})
+                    "filled": s.buffer.stats.filled_angles, "from_pose": s.buffer.stats.flexion_from_pose,
+                    "interpolated": s.buffer.stats.filled_flexion, "frames": rec.n_frames})
     return out
 
 
-def final(model_pipeline, frames, options=None) -> dict:
-    """Each leg's last assessable row of a session fed ``frames`` (None when none)."""
-    s = LiveSession(model_pipeline, options or LiveOptions())
+def session_result(pipeline, frames) -> dict:
+    """Per leg of a session fed ``frames``: the last assessable row (None if none), each scored cycle's
+    samples by its first sample counter, and why the other cycles were not scored."""
+    s = LiveSession(pipeline, LiveOptions())
     rows = [r for f in frames for d in f for r in s.feed(d)] + s.finish()
-    return {side: ([r for r in rows if r["side"] == side and r["assessable"]] or [None])[-1] for side in s.legs}
+    first = s.buffer.first_sample if s.buffer else 0
+    out = {}
+    for side, st in s.legs.items():
+        mine = [r for r in rows if r["side"] == side]
+        out[side] = {"final": ([r for r in mine if r["assessable"]] or [None])[-1],
+                     "cycles": {start + first: smp for start, smp in zip(st.starts, st.samples)},
+                     "rejected": [r["reason"] for r in mine if not r["accepted"]]}
+    return out
 
 
-def sample_data(tmp: Path, seeds: int) -> None:
+def same_cycles(lossy: dict, clean: dict, tolerance: int = 2) -> list | None:
+    """The lossless samples of the lossy session's scored cycles (start within ``tolerance`` frames)."""
+    out = []
+    for start in lossy:
+        near = [k for k in clean if abs(k - start) <= tolerance]
+        if not near:
+            return None
+        out.append(clean[near[0]])
+    return out
+
+
+#: Loss seeds of the sample-data check: 0-4 chose ``LiveOptions.max_gap_effect`` (dev), 5-14 are held out.
+DEV_SEEDS, HELD_OUT_SEEDS = range(0, 5), range(5, 15)
+
+
+def sample_data(tmp: Path, seeds: range) -> None:
+    """Part 5: the README model and every test recording of the sample data, lossless and lossy.
+
+    Per leg and loss seed: when the lossy session scored the same cycles as the lossless one (starts
+    within 2 frames), its final APD against the lossless one's (M1: the criterion of #21).  When it
+    marked some of them not assessable (each row says why: frames lost during a fast movement, a gap
+    too long to bridge, ...), the final APD of the cycles it scored against the lossless APD of the
+    same cycles (M2: what was scored, scored right), and M1 for information.  A leg fails when the
+    same cycles were scored and M1 > 10 % (scored from gapped data silently), or M2 > 10 %.
+    """
     data = ROOT / "gaitcli" / "sample_data"
     model = tmp / "zeni.gaitref"
     cli("train", str(data / "reference"), "-o", str(model), "--events", "zeni", "--phases", "contacts", "--jobs", "1")
     pipeline = load_pipeline(model)
     rel, labels, legs = [], 0, 0
-    lossy_err: dict[str, list[float]] = {"normal": [], "abnormal": []}
-    flips = unscored = 0
+    stats = {}
     for path in sorted((data / "test").glob("*/*.mvnx.gz")):
         kind = path.parent.name.split("_")[1]
         result = CliRunner().invoke(app, ["score", str(model), str(path), "--format", "json", "--jobs", "1"])
@@ -200,28 +236,53 @@ def sample_data(tmp: Path, seeds: int) -> None:
             raise SystemExit(result.output)
         ref = {r["side"]: r for r in map(json.loads, result.output.splitlines())}
         rec = read_for_stream(path)
-        clean = final(pipeline, frame_datagrams(rec))
-        for side, row in clean.items():
+        clean = session_result(pipeline, frame_datagrams(rec))
+        for side, leg in clean.items():
             legs += 1
-            rel.append(abs(row["apd"] / ref[side]["apd"] - 1))
-            labels += row["label"] == ref[side]["label"]
-        for seed in range(seeds):
-            lossy = final(pipeline, impair(frame_datagrams(rec), loss=0.3, reorder=0.05, seed=seed))
-            for side, row in lossy.items():
-                if row is None:
-                    unscored += 1
+            rel.append(abs(leg["final"]["apd"] / ref[side]["apd"] - 1))
+            labels += leg["final"]["label"] == ref[side]["label"]
+        for seed in seeds:
+            split = "dev" if seed in DEV_SEEDS else "held-out"
+            lossy = session_result(pipeline, impair(frame_datagrams(rec), loss=0.3, reorder=0.05, seed=seed))
+            for side, leg in lossy.items():
+                st = stats.setdefault((split, kind), {"legs": 0, "na": 0, "m1_same": [], "m1_marked": [], "m2": [],
+                                                      "fast": 0, "other": 0, "flips": 0})
+                st["legs"] += 1
+                st["fast"] += sum("during a fast movement" in r for r in leg["rejected"])
+                st["other"] += sum("during a fast movement" not in r for r in leg["rejected"])
+                if leg["final"] is None:
+                    st["na"] += 1
                     continue
-                lossy_err[kind].append(row["apd"] / clean[side]["apd"] - 1)
-                flips += row["label"] != clean[side]["label"]
+                base = clean[side]["final"]
+                m1 = abs(leg["final"]["apd"] / base["apd"] - 1)
+                st["flips"] += leg["final"]["label"] != base["label"]
+                same = same_cycles(leg["cycles"], clean[side]["cycles"])
+                if same is not None and len(same) == len(clean[side]["cycles"]):
+                    st["m1_same"].append(m1)
+                    continue
+                st["m1_marked"].append(m1)
+                if same is not None:
+                    apd = pipe.score(pipeline, pipe.join_samples(same, "live"), subject="live", side=side,
+                                     files=("stream",)).apd
+                    st["m2"].append(abs(leg["final"]["apd"] / apd - 1))
     print(f"sample data, {legs} legs of {legs // 2} test recordings, live (--window 0) against gait score of the file:")
     print(f"  APD relative difference: max {max(rel):.1e}, median {np.median(rel):.1e} (goal < 1 %); "
           f"labels equal on {labels} of {legs}")
-    if seeds:
-        print(f"  30 % loss + 5 % reorder, {seeds} seeds: {unscored} legs not assessable, {flips} labels changed")
-        for kind, err in lossy_err.items():
-            e = np.abs(err)
-            print(f"  {kind} legs: {np.sum(e <= 0.1)} of {e.size} within 10 % of the lossless APD, "
-                  f"median {100 * np.median(e):.1f} %, max {100 * e.max():.1f} %")
+    if stats:
+        print(f"  30 % loss + 5 % reorder, seeds {seeds.start}-{seeds.stop - 1} (seeds {DEV_SEEDS.start}-"
+              f"{DEV_SEEDS.stop - 1} chose max_gap_effect, the rest are held out); M1 = |lossy / lossless final APD - 1| "
+              "when the same cycles were scored; M2 = against the lossless APD of the same cycles when the lossy "
+              "session marked some not assessable")
+
+    def pct(v):
+        v = np.asarray(v)
+        return f"{np.sum(v <= 0.1)} of {v.size} within 10 %" + (f" (max {100 * v.max():.1f} %)" if v.size else "")
+
+    for (split, kind), st in sorted(stats.items()):
+        print(f"  {split:8s} {kind:8s}: {st['legs']} legs, {st['na']} not assessable (fewer than 3 cycles "
+              f"left); cycles not scored: {st['fast']} frames lost during a fast movement, {st['other']} other "
+              f"reasons; same cycles as lossless: {len(st['m1_same'])} legs, M1 {pct(st['m1_same'])}; cycles marked: "
+              f"{len(st['m1_marked'])} legs, M2 {pct(st['m2'])}, M1 {pct(st['m1_marked'])}; labels changed {st['flips']}")
 
 
 def main() -> None:
@@ -230,7 +291,10 @@ def main() -> None:
     parser.add_argument("--loss-seeds", type=int, default=3, help="lossy runs (0 skips part 4)")
     parser.add_argument("--port", type=int, default=9799)
     parser.add_argument("--sample-seeds", type=int, default=-1,
-                        help="part 5: lossy runs per sample recording (-1 skips part 5, 0 runs only the lossless one)")
+                        help="part 5: lossy runs per sample recording, seeds 0..N-1 (0-4 dev, 5+ held out; "
+                             "-1 skips part 5, 0 runs only the lossless one)")
+    parser.add_argument("--sample-first-seed", type=int, default=0, help="part 5: first loss seed")
+    parser.add_argument("--only-sample-data", action="store_true", help="run part 5 alone")
     parser.add_argument("--identifiability-kmeans", type=int, default=0, metavar="N",
                         help="proposal: identifiability's k-means on at most N states (0: as in gaitcli)")
     args = parser.parse_args()
@@ -241,14 +305,19 @@ def main() -> None:
         identifiability.fit_basis = lambda X, m, seed: fit(X[:: max(1, -(-len(X) // cap))], m, seed=seed)
     with tempfile.TemporaryDirectory() as tmp_s:
         tmp = Path(tmp_s)
+        extra = f" --identifiability-kmeans {args.identifiability_kmeans}" if args.identifiability_kmeans else ""
+        extra += f" --sample-seeds {args.sample_seeds}" if args.sample_seeds >= 0 else ""
+        extra += f" --sample-first-seed {args.sample_first_seed}" if args.sample_first_seed else ""
+        if args.only_sample_data:
+            print(f"command: python benchmarks/live.py --only-sample-data{extra}")
+            sample_data(tmp, range(args.sample_first_seed, args.sample_first_seed + max(args.sample_seeds, 0)))
+            return
         print("training the tiny reference ...", file=sys.stderr)
         model = train(tmp)
         fast = trial(tmp, 240.0, args.cycles)
         r = in_process(model, fast)
         d = r["duration_s"]
         handling = r["total_cpu"] - r["score_cpu"]
-        extra = f" --identifiability-kmeans {args.identifiability_kmeans}" if args.identifiability_kmeans else ""
-        extra += f" --sample-seeds {args.sample_seeds}" if args.sample_seeds >= 0 else ""
         print(f"command: python benchmarks/live.py --cycles {args.cycles} --loss-seeds {args.loss_seeds}{extra}")
         print(f"240 Hz full body: {d:.1f} s of walking, {r['datagrams']} datagrams, {r['cycles']} cycles")
         print(f"  baseline, parsing only:         {100 * r['parse_cpu'] / d:6.2f} % of one core")
@@ -282,10 +351,11 @@ def main() -> None:
                     parts.append(f"{side} {a:.4g} -> {b:.4g} ({100 * (b / a - 1):+.1f} %)" if a and b
                                  else f"{side} {a} -> {b}")
                 print(f"  seed {row['seed']}: {'; '.join(parts)}; lost {row['lost']} of {row['frames']} frames, "
-                      f"{row['filled']} frames with interpolated joint angles")
+                      f"{row['filled']} without joint angles: flexion from the pose {row['from_pose']}, "
+                      f"interpolated {row['interpolated']}")
             print(f"  {within} of {legs} legs within 10 % of the lossless APD (goal: all)")
         if args.sample_seeds >= 0:
-            sample_data(tmp, args.sample_seeds)
+            sample_data(tmp, range(args.sample_first_seed, args.sample_first_seed + args.sample_seeds))
 
 
 if __name__ == "__main__":
