@@ -127,6 +127,9 @@ def section(rows: list[dict], command: str, wall_s: float) -> str:
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
 
+    def z_text(z):
+        return "-" if math.isnan(z) else f"{z:.2f}"
+
     def cell(r, m):
         if math.isnan(r[m]):  # a not-assessable row has no APD (nor templates)
             return "-"
@@ -136,7 +139,7 @@ def section(rows: list[dict], command: str, wall_s: float) -> str:
     for r in rows:
         sev = "-" if r["pattern"] == "healthy" else f"{r['severity']:g}"
         lines.append(f"| {r['pattern']} | {sev} | {r['subject']} | {r['side']} | {r['cycles']} | {rules_text(r['b1'])} | "
-                     f"{rules_text(r['b2'])} | {cell(r, 'apd')} | {'-' if math.isnan(r['z']) else f"{r['z']:.2f}"} | {r['label']} | {cell(r, 'linear')} | "
+                     f"{rules_text(r['b2'])} | {cell(r, 'apd')} | {z_text(r['z'])} | {r['label']} | {cell(r, 'linear')} | "
                      f"{cell(r, 'rbf')} |")  # fmt: skip
     patho = [r for r in rows if r["pattern"] != "healthy"]
     lines += ["", "Legs flagged, of the pathological legs of each pattern (severity 0.3 / 1.0; hemiparetic: the "

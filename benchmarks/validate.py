@@ -134,7 +134,7 @@ def projectors(A: np.ndarray) -> np.ndarray:
 def fit_model(S: Samples, cfg: dict) -> ReferenceModel:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        model = ReferenceModel(step1=Step1Options(**cfg["step1"]), side="left", n_jobs=1).fit(S)
+        model = ReferenceModel(step1=Step1Options(**cfg["step1"]), side="left", n_jobs=1, policy_target="step1").fit(S)
         model.paper_ = paper_reference(model, S)  # Algorithm 2 as published (benchmarks/_algorithm2.py)
         return model
 

@@ -761,7 +761,8 @@ def print_training_summary(model, out: Path, digest: str) -> None:
                             for k, c in sorted(model.constraint_.items()))
     err.print(
         f"Step 2: rank {s2['rank']}/{s2['dim']} (without constraints the features resolve {s2['rank_free']}), "
-        f"condition {s2['cond']:.3g}, {s2['n_used']} samples ({s2['n_dropped']} dropped). Cohort constraints: "
+        f"condition {s2['cond']:.3g}, {s2['n_used']} samples ({s2['n_dropped']} left out: "
+        f"{'near a phase switch or ' if model.policy_target == 'cohort' else ''}no nullspace motion). Cohort constraints: "
         f"{constraints}. Healthy limit of whole training recordings {cal.threshold:.3g} (prediction limit at "
         f"{100 * cal.alpha:g} % false alarms from {cal.n} subjects); each score's limit is matched to the cycles "
         "and speed of the scored recording",

@@ -38,7 +38,9 @@ from gaitcli.rbf import MAX_KMEANS_POINTS, RBFBasis
 from gaitcli.samples import Samples, cycle_curves
 from gaitcli.threads import single_threaded_blas
 
-SCHEMA_VERSION = 3
+SCHEMA_VERSION = 4
+#: What Step 2 may fit ``pi_ref`` to (:class:`ReferenceModel` ``policy_target``).
+POLICY_TARGETS = ("cohort", "step1")
 #: Fewest healthy subjects a reference is trained from.  The leave-one-subject-out calibration scores
 #: each subject against the others, so it needs at least two, and its spread (the threshold) needs
 #: at least two values.
@@ -69,6 +71,16 @@ class ReferenceModel:
     smoothing_s : float, default=0.1
         Length of the moving average of the APD's per-sample difference within
         each cycle (:func:`gaitcli.apd.projected_difference`), seconds.
+    policy_target : {"cohort", "step1"}, default="cohort"
+        What Step 2 (Eq. 7) fits ``pi_ref`` to.  ``"cohort"``: the observed
+        action projected onto the nullspace of the cohort's constraint of its
+        phase, ``N_ref,k u`` (interior samples), the quantity Eq. (11) scores;
+        a subject-phase whose Step-1 estimate is poor then cannot bias the
+        policy.  ``"step1"``: each subject's Step-1 estimate ``u_ns`` (Eq. 5),
+        as the paper (its reproduction, ``benchmarks/validate.py``).  With
+        ``"cohort"`` the cohort constraint from all training subjects is also
+        used for the leave-one-out policies (a subject's scatter moves the
+        constraint by a fraction of a degree).
     seed : int, default=0
     side : {"left", "right", "both"}, default="left"
         Which leg(s) the reference is trained on (and can score).
@@ -133,6 +145,7 @@ class ReferenceModel:
         rel_reg: float = 1e-6,
         alpha: float = ALPHA,
         smoothing_s: float = 0.1,
+        policy_target: str = "cohort",
         seed: int = 0,
         side: str = "left",
         pipeline: Pipeline = Pipeline(),
@@ -144,6 +157,7 @@ class ReferenceModel:
         self.rel_reg = rel_reg
         self.alpha = alpha
         self.smoothing_s = smoothing_s
+        self.policy_target = policy_target
         self.seed = seed
         self.side = side
         self.pipeline = pipeline
@@ -223,13 +237,25 @@ class ReferenceModel:
         groups = [g for r in step1 for g in r.share_groups]
         self.timings_["step1"] = clock() - t0
         t0 = clock()
+        # the cohort constraint of each phase, from every (subject, side)'s task-variation scatter
+        phases = sorted({k for _, _, k in self.components_})
+        scatters = {key: r.scatters[key] for r in step1 for key in r.scatters}
+
+        def constraint(k: int, without: tuple[str, str] | None = None) -> CohortConstraint:
+            return cohort_constraint(np.array([c for key, c in sorted(scatters.items())
+                                               if key[2] == k and key[:2] != without]), k)
+
+        self.constraint_ = {k: constraint(k) for k in phases}
         # Step 2 (Eq. 7): basis and |u_ns| floor from the pooled summaries, then a map-reduce of the
         # normal equations; groups = (subject, side), in sorted order
+        if self.policy_target not in POLICY_TARGETS:
+            raise ValueError(f"policy_target must be one of {POLICY_TARGETS}, got {self.policy_target!r}")
+        target = {k: c.N for k, c in self.constraint_.items()} if self.policy_target == "cohort" else None
         policy = NullspacePolicy(self.n_rbf_step2, self.rel_reg, seed=self.seed)
         basis = policy.fit_basis(np.concatenate([r.kmeans_X for r in step1]))
         n_samples = sum(r.n_samples for r in step1)
         v_min = policy.v_min(sum(r.sum_sq_v for r in step1), n_samples)
-        shares = parallel_map(call, [Step2Task(p, r.components, basis, v_min) for p, r in zip(parts, step1)],
+        shares = parallel_map(call, [Step2Task(p, r.components, basis, v_min, target) for p, r in zip(parts, step1)],
                               backend, progress, [f"Step 2 {s}" for s in names])
         shares = [share for per_part in shares for share in per_part]
         self.policy_ = policy.fit_normal_equations(basis, v_min, [(s.G, s.h, s.n_used) for s in shares], n_samples)
@@ -240,15 +266,6 @@ class ReferenceModel:
             basis, sum(s.PP for s in shares), sum(s.PU for s in shares))
         self.timings_["step2"] = clock() - t0
         t0 = clock()
-        # the cohort constraint of each phase, from every (subject, side)'s task-variation scatter
-        phases = sorted({k for _, _, k in self.components_})
-        scatters = {key: r.scatters[key] for r in step1 for key in r.scatters}
-
-        def constraint(k: int, without: tuple[str, str] | None = None) -> CohortConstraint:
-            return cohort_constraint(np.array([c for key, c in sorted(scatters.items())
-                                               if key[2] == k and key[:2] != without]), k)
-
-        self.constraint_ = {k: constraint(k) for k in phases}
         # leave-one-subject-out: each (subject, side) scored as a new subject would be, per cycle, against
         # Step 2 re-solved without its share and the cohort constraint without its scatter
         index = {g: i for i, g in enumerate(groups)}
@@ -416,6 +433,7 @@ class ReferenceModel:
                 "rel_reg": self.rel_reg,
                 "alpha": self.alpha,
                 "smoothing_s": self.smoothing_s,
+                "policy_target": self.policy_target,
                 "seed": self.seed,
                 "side": self.side,
                 "pipeline": self.pipeline.to_dict(),
@@ -473,7 +491,7 @@ class ReferenceModel:
         p = meta["params"]
         step1 = Step1Options(**(p["step1"] | {"n_rbf": tuple(p["step1"]["n_rbf"])}))
         model = cls(step1=step1, n_rbf_step2=p["n_rbf_step2"], rel_reg=p["rel_reg"], alpha=p["alpha"],
-                    smoothing_s=p["smoothing_s"],
+                    smoothing_s=p["smoothing_s"], policy_target=p["policy_target"],
                     seed=p["seed"], side=p["side"], pipeline=Pipeline.from_dict(p["pipeline"]))
         model.policy_ = NullspacePolicy.from_state(meta["policy"], _prefixed(arrays, "pi_"))
         model.linear_ = LinearTemplate.from_state(meta["linear"], _prefixed(arrays, "linear_"))
@@ -563,6 +581,9 @@ def validate_state(meta: dict, arrays: dict[str, np.ndarray]) -> None:
     """
     if _get(meta, "params.side") not in ("left", "right", "both"):
         raise ModelFieldError("params.side", f"{_get(meta, 'params.side')!r} is not left, right or both")
+    if _get(meta, "params.policy_target") not in POLICY_TARGETS:
+        raise ModelFieldError("params.policy_target",
+                              f"{_get(meta, 'params.policy_target')!r} is not one of {', '.join(POLICY_TARGETS)}")
     try:
         Pipeline.from_dict(_get(meta, "params.pipeline"))
         Step1Options(**(_get(meta, "params.step1") | {"n_rbf": tuple(_get(meta, "params.step1.n_rbf"))}))
@@ -774,11 +795,22 @@ class Step1Task:
         )
 
 
-def _group_arrays(samples: Samples, components: dict, subject: str, side: str):
-    """``(X, V, U)`` of one (subject, side) in pooled order (by phase), ``V`` from its Step-1 components."""
+def _group_arrays(samples: Samples, components: dict, subject: str, side: str,
+                  target: dict[int, np.ndarray] | None = None):
+    """``(X, V, U)`` of one (subject, side) in pooled order (by phase).
+
+    ``V`` is Step 2's target: the Step-1 components' ``u_ns`` (``target`` None),
+    or ``N_k u`` with ``target = {k: N_k}`` on the samples scoring uses
+    (:meth:`Samples.scored_mask`) and 0 elsewhere
+    (Step 2 leaves out samples with ``|V| < v_min``; in two joints ``V V^T / |V|^2``
+    of a nonzero ``N_k u`` is ``N_k`` itself).
+    """
     keys = sorted(k for k in components if k[:2] == (subject, side))
     subs = [samples.subset(*key) for key in keys]
-    V = np.concatenate([components[key].predict(sub.X) for key, sub in zip(keys, subs)])
+    if target is None:
+        V = np.concatenate([components[key].predict(sub.X) for key, sub in zip(keys, subs)])
+    else:
+        V = np.concatenate([(sub.U @ target[key[2]].T) * sub.scored_mask()[:, None] for key, sub in zip(keys, subs)])
     return np.concatenate([s.X for s in subs]), V, np.concatenate([s.U for s in subs])
 
 
@@ -790,11 +822,13 @@ class Step2Task:
     components: dict
     basis: RBFBasis
     v_min: float
+    target: dict[int, np.ndarray] | None = None
 
     def __call__(self) -> list[Step2Share]:
         samples, _, _ = self.part.load()
         groups = sorted({key[:2] for key in self.components})
-        return [step2_share(self.basis, *_group_arrays(samples, self.components, subject, side), self.v_min)
+        return [step2_share(self.basis, *_group_arrays(samples, self.components, subject, side, self.target),
+                            self.v_min)
                 for subject, side in groups]
 
 

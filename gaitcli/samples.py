@@ -76,12 +76,16 @@ class Samples:
         task parts, whose size grows with walking speed.  A phase without any
         interior sample keeps all of its samples.
         """
+        return self.select(self.scored_mask())
+
+    def scored_mask(self) -> np.ndarray:
+        """Which samples :meth:`interior_samples` keeps."""
         keep = self.interior_mask().copy()
         for k in np.unique(self.phase):
             m = self.phase == k
             if not keep[m].any():
                 keep[m] = True
-        return self.select(keep)
+        return keep
 
     def groups(self) -> list[tuple[str, str, int]]:
         """The (subject, side, phase) subsets present, sorted (paper's D_{i,k})."""

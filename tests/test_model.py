@@ -172,6 +172,7 @@ def _edit(meta, path, value):
         ("constraints.1.A", [1.0, 1.0], "constraints.1.A"),
         ("constraints", [], "constraints"),
         ("params.side", "middle", "params.side"),
+        ("params.policy_target", "mean", "params.policy_target"),
         ("calibration.loso", [], "calibration.loso"),
         ("params.pipeline.phases", {"name": "table9"}, "params"),
         ("params.pipeline.derivative.order", 0, "params.pipeline.derivative.order"),
@@ -251,3 +252,40 @@ def test_cycles_slower_than_every_training_walk_are_left_out_of_the_score(model,
     assert "speed" in advice
     with pytest.raises(GaitDataError, match="every cycle is slower or faster"):
         score_subject(model, slowed, subject="S1", side="left")
+
+
+def test_step2_fits_the_observed_action_in_the_cohort_constraints_nullspace(model, cohort):
+    """policy_target="cohort": pi_ref is the least-squares fit of |N_ref,k (u - pi(x))|^2 over the interior samples,
+    checked against an independent dense least-squares solve (Eq. 7 with the cohort's N_k instead of Step 1's u_ns)."""
+    assert model.policy_target == "cohort"
+    p = model.policy_
+    rows, targets, states = [], [], []
+    for i in range(len(cohort.subjects)):
+        for k, c in model.constraint_.items():
+            sub = cohort.select((cohort.subject == i) & (cohort.phase == k))
+            sub = sub.select(sub.scored_mask())
+            n = c.N @ np.array([1.0, 0.0]) if abs(c.N[0, 0]) > 1e-9 else c.N @ np.array([0.0, 1.0])
+            n = n / np.linalg.norm(n)  # the nullspace direction: N_k = n n^T
+            assert np.allclose(np.outer(n, n), c.N, atol=1e-12)
+            keep = np.abs(sub.U @ n) >= p.v_min_
+            Phi = p.basis_(sub.X[keep])
+            rows.append(np.kron(n[None, :], Phi))  # column j*M + m multiplies W[j, m]
+            targets.append(sub.U[keep] @ n)
+            states.append((sub.X[keep], n))
+    A, y = np.vstack(rows), np.concatenate(targets)
+    w, *_ = np.linalg.lstsq(A, y, rcond=None)
+    assert p.n_used_ == y.size
+    mine = np.concatenate([model.predict(X) @ n for X, n in states])
+    np.testing.assert_allclose(A @ p.W_.ravel(), mine, rtol=1e-9, atol=1e-12)  # the rows are the model's terms
+    # the same ridge solution from the dense rows: lam = rel_reg * mean eigenvalue of A^T A
+    G = A.T @ A
+    ridge = np.linalg.solve(G + p.rel_reg * np.trace(G) / G.shape[0] * np.eye(G.shape[0]), A.T @ y)
+    np.testing.assert_allclose(mine, A @ ridge, rtol=1e-6, atol=1e-6)
+    best = np.sum((A @ w - y) ** 2)
+    assert np.sum((mine - y) ** 2) < 0.01 * np.sum(y ** 2)
+    # the paper's target (Step 1's u_ns) gives another policy, worse on this objective
+    paper = ReferenceModel(step1=FAST, n_rbf_step2=20, side="left", policy_target="step1").fit(cohort)
+    theirs = np.concatenate([paper.predict(X) @ n for X, n in states])
+    assert np.sum((theirs - y) ** 2) > max(best, np.sum((mine - y) ** 2)) * 1.01
+    with pytest.raises(ValueError, match="policy_target"):
+        ReferenceModel(step1=FAST, policy_target="mean").fit(cohort)

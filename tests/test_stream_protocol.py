@@ -302,3 +302,12 @@ def test_rate_from_rounded_time_codes_despite_corrupted_ones():
         time_ms[[5, 17]] = [9e6, 0.0]  # two corrupted headers
         assert estimate_rate(sample, time_ms) == rate
     assert estimate_rate(np.arange(10.0), np.zeros(10)) is None
+
+
+def test_live_view_says_why_a_leg_has_no_score_in_a_few_words():
+    from gaitcli.stream._receive import status
+
+    assert status(None) == "waiting"
+    assert status("phase 2 has 1 accepted cycles; the APD needs at least 3 in every phase") == "waiting (1 of 3 cycles)"
+    assert status("4 of 4 cycles are slower than every walk of the healthy reference, so phase 1 has 0 cycles at "
+                  "the reference's speeds; the APD needs at least 3") == "outside the reference's speeds"

@@ -22,7 +22,7 @@ from gaitcli.kinematics import leg_kinematics, two_link_state
 from gaitcli.pipeline import LegCycles, Pipeline
 from gaitcli.recording import Recording
 from gaitcli.samples import Samples, collect_samples
-from gaitcli.scoring import MIN_CYCLES, SubjectScore, load_model, score_subject
+from gaitcli.scoring import MIN_CYCLES, SubjectScore, assessment_problem, load_model, score_subject
 
 #: Event detectors that need data an MVN stream does not carry.
 NOT_STREAMED = {"contacts": "foot contacts", "file": "stored events", "forceplate": "force plates"}
@@ -132,12 +132,10 @@ def join_samples(parts: list[Samples], subject: str) -> Samples:
 
 
 def not_assessable(pipeline: LivePipeline, samples: Samples) -> str | None:
-    """Why the samples cannot be scored yet (as ``gait score`` requires), or None."""
-    for k in range(1, pipeline.model.n_phases_ + 1):
-        n = len(set(samples.cycle[samples.phase == k]))
-        if n < MIN_CYCLES:
-            return f"phase {k} has {n} accepted cycles; scoring needs at least {MIN_CYCLES}"
-    return None
+    """Why the samples cannot be scored yet, as ``gait score`` decides (:func:`gaitcli.scoring.assessment_problem`:
+    too few cycles per phase, or too few at the reference's speeds), or None."""
+    problem = assessment_problem(pipeline.model, samples, MIN_CYCLES)
+    return None if problem is None else problem[0]
 
 
 def score(pipeline: LivePipeline, samples: Samples, *, subject: str, side: str, files: tuple[str, ...],

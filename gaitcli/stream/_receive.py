@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import queue
+import re
 import signal
 import socket
 import threading
@@ -212,8 +213,11 @@ def status(note: str | None) -> str:
     """A short word for a leg that has no score yet."""
     if not note:
         return "waiting"
-    if "scoring needs at least" in note:
-        return f"waiting ({note.split(' has ')[1].split(' accepted')[0]} of {note.rsplit(' ', 1)[1]} cycles)"
+    few = re.match(r"phase \d+ has (\d+) accepted cycles; the APD needs at least (\d+)", note)
+    if few:
+        return f"waiting ({few[1]} of {few[2]} cycles)"
+    if "than every walk of the healthy reference" in note:
+        return "outside the reference's speeds"
     return note[:32]
 
 
