@@ -227,18 +227,23 @@ def sample_data(tmp: Path, seeds: range) -> None:
     model = tmp / "zeni.gaitref"
     cli("train", str(data / "reference"), "-o", str(model), "--events", "zeni", "--phases", "contacts", "--jobs", "1")
     pipeline = load_pipeline(model)
-    rel, labels, legs = [], 0, 0
+    rel, labels, legs, both_na = [], 0, 0, 0
     stats = {}
     for path in sorted((data / "test").glob("*/*.mvnx.gz")):
         kind = path.parent.name.split("_")[1]
         result = CliRunner().invoke(app, ["score", str(model), str(path), "--format", "json", "--jobs", "1"])
         if result.exit_code:
             raise SystemExit(result.output)
-        ref = {r["side"]: r for r in map(json.loads, result.output.splitlines())}
+        ref = {r["side"]: r for r in map(json.loads, result.stdout.splitlines())}
         rec = read_for_stream(path)
         clean = session_result(pipeline, frame_datagrams(rec))
         for side, leg in clean.items():
             legs += 1
+            if leg["final"] is None or "apd" not in ref[side]:
+                # not assessable (gaitcli.scoring.assessment_problem): both must say so
+                labels += leg["final"] is None and ref[side]["label"] == "not assessable"
+                both_na += 1
+                continue
             rel.append(abs(leg["final"]["apd"] / ref[side]["apd"] - 1))
             labels += leg["final"]["label"] == ref[side]["label"]
         for seed in seeds:
@@ -246,14 +251,19 @@ def sample_data(tmp: Path, seeds: range) -> None:
             lossy = session_result(pipeline, impair(frame_datagrams(rec), loss=0.3, reorder=0.05, seed=seed))
             for side, leg in lossy.items():
                 st = stats.setdefault((split, kind), {"legs": 0, "na": 0, "m1_same": [], "m1_marked": [], "m2": [],
-                                                      "fast": 0, "other": 0, "flips": 0})
+                                                      "fast": 0, "other": 0, "flips": 0, "na_lossless": 0,
+                                                      "only_lossy": 0})
                 st["legs"] += 1
                 st["fast"] += sum("during a fast movement" in r for r in leg["rejected"])
                 st["other"] += sum("during a fast movement" not in r for r in leg["rejected"])
+                base = clean[side]["final"]
+                if base is None:  # lossless not assessable either (or scored only when lossy)
+                    st["na_lossless" if leg["final"] is None else "only_lossy"] += 1
+                    st["na"] += leg["final"] is None
+                    continue
                 if leg["final"] is None:
                     st["na"] += 1
                     continue
-                base = clean[side]["final"]
                 m1 = abs(leg["final"]["apd"] / base["apd"] - 1)
                 st["flips"] += leg["final"]["label"] != base["label"]
                 same = same_cycles(leg["cycles"], clean[side]["cycles"])
@@ -267,7 +277,7 @@ def sample_data(tmp: Path, seeds: range) -> None:
                     st["m2"].append(abs(leg["final"]["apd"] / apd - 1))
     print(f"sample data, {legs} legs of {legs // 2} test recordings, live (--window 0) against gait score of the file:")
     print(f"  APD relative difference: max {max(rel):.1e}, median {np.median(rel):.1e} (goal < 1 %); "
-          f"labels equal on {labels} of {legs}")
+          f"labels equal on {labels} of {legs} ({both_na} legs not assessable, APD left out of the difference)")
     if stats:
         print(f"  30 % loss + 5 % reorder, seeds {seeds.start}-{seeds.stop - 1} (seeds {DEV_SEEDS.start}-"
               f"{DEV_SEEDS.stop - 1} chose max_gap_effect, the rest are held out); M1 = |lossy / lossless final APD - 1| "
@@ -280,9 +290,11 @@ def sample_data(tmp: Path, seeds: range) -> None:
 
     for (split, kind), st in sorted(stats.items()):
         print(f"  {split:8s} {kind:8s}: {st['legs']} legs, {st['na']} not assessable (fewer than 3 cycles "
-              f"left); cycles not scored: {st['fast']} frames lost during a fast movement, {st['other']} other "
+              f"left; {st['na_lossless']} of them lossless too); cycles not scored: {st['fast']} frames lost during "
+              f"a fast movement, {st['other']} other "
               f"reasons; same cycles as lossless: {len(st['m1_same'])} legs, M1 {pct(st['m1_same'])}; cycles marked: "
-              f"{len(st['m1_marked'])} legs, M2 {pct(st['m2'])}, M1 {pct(st['m1_marked'])}; labels changed {st['flips']}")
+              f"{len(st['m1_marked'])} legs, M2 {pct(st['m2'])}, M1 {pct(st['m1_marked'])}; labels changed {st['flips']}; "
+              f"scored lossy but not lossless {st['only_lossy']}")
 
 
 def main() -> None:
