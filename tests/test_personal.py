@@ -247,7 +247,9 @@ def test_apd_and_label_do_not_change(rows, trained):
     _, _, model = trained
     row, legs = rows[("healthy", 85)]
     s = collect_samples(legs)
-    scored = s.interior_samples()
+    interior = s.interior_samples()
+    scored = interior.select(model.within_speeds(interior))  # the cycles at the reference's speeds (issue #18)
+    assert row.cycles_outside_reference == interior.n_cycles() - scored.n_cycles()
     apd = cohort_policy_difference(scored, model.policy_.predict, model.constraint_, model.sigma2_ref_,
                                    model.smoothing_frames(s.rate_hz))
     assert model.smoothing_frames(s.rate_hz) == 12  # 0.1 s at 120 Hz
