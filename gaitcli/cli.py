@@ -821,15 +821,15 @@ def score(
     against the healthy limit of a recording like this one (a 5 % prediction
     limit from the training subjects, cut to its cycles and speed), whether
     the subject's own data identify each constraint, and the
-    average-template baselines for comparison.  The recordings are analysed with the
-    settings stored in the model (events, phases, filter); each row records
-    them, with the curves and parameters the report shows.  Cycles slower or
-    faster than every training cycle are left out (the healthy APD at a speed
-    the reference never walked is unknown) and counted in the row.
+    average-template baselines for comparison.  The recordings are analysed
+    with the settings stored in the model (events, phases, filter); each row
+    records them, with the curves and parameters the report shows.  Cycles
+    slower or faster than every training cycle are left out (the healthy APD
+    at a speed the reference never walked is unknown) and counted in the row.
 
-    A subject that cannot be scored (no or too few accepted cycles, or too few
-    at the reference's speeds) gets its
-    own row with label "not assessable" and the reason; the others are scored
+    A subject that cannot be scored (no or too few accepted cycles, or too
+    few at the reference's speeds) gets its own row with label "not
+    assessable", the reason and what to record; the others are scored
     as if it were absent.  Exit status: 0 when every input file was read
     (not-assessable rows included), 1 when any file could not be read (the
     other rows are still written).
