@@ -20,10 +20,11 @@ import lxml.html
 from matplotlib.colors import same_color
 
 from gaitcli.report import _plots
-from gaitcli.report._words import num
+from gaitcli.report._words import num, times
 
 NUMBER = r"(\d+(?:\.\d+)?(?:e[+-]\d+)?)"
-NAMED = re.compile(rf"phase (\d+) \(([^)]*)\): APD {NUMBER}, {NUMBER} times its healthy upper limit {NUMBER}")
+NAMED = re.compile(rf"phase (\d+) \(([^)]*)\): APD {NUMBER}, ({NUMBER[1:-1]}|1000 or more) times its healthy upper "
+                   rf"limit {NUMBER}")
 TALLEST = re.compile(rf"The largest APD of any phase, {NUMBER} in phase (\d+) \(([^)]*)\), does not exceed its healthy "
                      rf"upper limit {NUMBER}\.")
 
@@ -99,7 +100,7 @@ def check_headline(headline: str, figure: Figure) -> None:
         assert bar.label == f"{k}: {name}"
         assert apd == bar.text
         assert limit == num(bar.band_top)
-        assert ratio == num(bar.value / bar.band_top)
+        assert ratio == times(bar.value / bar.band_top)
         assert bar.value > bar.band_top
     if deviates and above:
         assert headline.startswith(f"Deviates from the healthy reference, most in phase {above[0][0]} ")

@@ -114,6 +114,13 @@ def test_html_headline_and_phase_numbers_match_the_scores(scored, html_two):
     assert _fields(summary, "apd") == [num(r["apd"]) for r in rows]
 
 
+def test_ratios_to_the_limit_read_as_words_not_false_precision():
+    from gaitcli.report._words import times
+
+    assert [times(r) for r in (5.333, 53.33, 533.3, 999.7, 1000.0, 1.27e6)] == [
+        "5.33", "53.3", "533", "1000", "1000 or more", "1000 or more"]
+
+
 def test_cycles_left_out_for_their_speed_are_said_in_plain_words(scored):
     rows, model, path, _ = scored
     row = dict(rows[0], cycles_outside_reference=2)

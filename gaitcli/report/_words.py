@@ -113,9 +113,18 @@ def _above_limit(p) -> bool:
     return math.isfinite(p.band.sd_log) and p.apd > p.band.high
 
 
+def times(ratio: float) -> str:
+    """How many times its limit a value is, as the headline says it: 3 significant digits, whole numbers from 100,
+    and "1000 or more" from 1000 (a ratio that large says only that the value is far outside; its digits would
+    read as precision)."""
+    if math.isfinite(ratio) and ratio >= 1000:
+        return "1000 or more"
+    return f"{ratio:.0f}" if math.isfinite(ratio) and ratio >= 100 else num(ratio)
+
+
 def _phase_apd(p) -> str:
     """``"phase 1 (stance): APD 0.139, 5.33 times its healthy upper limit 0.0261"``."""
-    return (f"phase {p.phase} ({p.name}): APD {num(p.apd)}, {num(p.apd / p.band.high)} times its healthy upper "
+    return (f"phase {p.phase} ({p.name}): APD {num(p.apd)}, {times(p.apd / p.band.high)} times its healthy upper "
             f"limit {num(p.band.high)}")
 
 
