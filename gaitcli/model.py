@@ -208,7 +208,11 @@ class ReferenceModel:
         ------
         GaitDataError
             Fewer than :data:`MIN_SUBJECTS` subjects with a fully fitted leg.
+        ValueError
+            ``policy_target`` is not one of :data:`POLICY_TARGETS` (before any work).
         """
+        if self.policy_target not in POLICY_TARGETS:
+            raise ValueError(f"policy_target must be one of {POLICY_TARGETS}, got {self.policy_target!r}")
         parts = sorted(_partitions(data) if isinstance(data, Samples) else data, key=lambda p: p.subject)
         with single_threaded_blas(), Backend(self.n_jobs, self.scheduler) as backend:
             return self._fit(parts, files, progress, warn or (lambda note: None), backend)
@@ -248,8 +252,6 @@ class ReferenceModel:
         self.constraint_ = {k: constraint(k) for k in phases}
         # Step 2 (Eq. 7): basis and |u_ns| floor from the pooled summaries, then a map-reduce of the
         # normal equations; groups = (subject, side), in sorted order
-        if self.policy_target not in POLICY_TARGETS:
-            raise ValueError(f"policy_target must be one of {POLICY_TARGETS}, got {self.policy_target!r}")
         target = {k: c.N for k, c in self.constraint_.items()} if self.policy_target == "cohort" else None
         policy = NullspacePolicy(self.n_rbf_step2, self.rel_reg, seed=self.seed)
         basis = policy.fit_basis(np.concatenate([r.kmeans_X for r in step1]))
@@ -327,6 +329,10 @@ class ReferenceModel:
         """Samples of the APD's moving average at a frame rate (:func:`smoothing_frames`)."""
         return smoothing_frames(self.smoothing_s, rate_hz)
 
+    def scoring_window(self, samples: Samples) -> int:
+        """Samples of the APD's moving average when scoring ``samples``: at their frame rate, else the training rate."""
+        return self.smoothing_frames(samples.rate_hz or self.cohort_.get("rate_hz"))
+
     def within_speeds(self, samples: Samples) -> np.ndarray:
         """Per sample: whether its cycle lasts as long as some training cycle (the cohort walked this fast).
 
@@ -337,17 +343,21 @@ class ReferenceModel:
         :meth:`healthy_limit` would take the nearest training speed's), so
         scoring leaves such cycles out (:func:`gaitcli.scoring.score_subject`).
         """
-        self.check_is_fitted()
-        durations, inverse = self._durations(samples)
-        train, _ = self.loso_cycles_.durations()
-        return ((durations >= train.min()) & (durations <= train.max()))[inverse]
+        pace, inverse = self._pace(samples)
+        return (pace == 0)[inverse]
 
     def cycles_outside(self, samples: Samples) -> tuple[int, int]:
         """Cycles of ``samples`` slower (longer) and faster (shorter) than every training cycle."""
+        pace, _ = self._pace(samples)
+        return int(np.sum(pace > 0)), int(np.sum(pace < 0))
+
+    def _pace(self, samples: Samples) -> tuple[np.ndarray, np.ndarray]:
+        """Per cycle of ``samples``: +1 longer than every training cycle, -1 shorter, 0 within their range;
+        and each sample's position in that array."""
         self.check_is_fitted()
-        durations, _ = self._durations(samples)
+        durations, inverse = self._durations(samples)
         train, _ = self.loso_cycles_.durations()
-        return int(np.sum(durations > train.max())), int(np.sum(durations < train.min()))
+        return (durations > train.max()).astype(int) - (durations < train.min()), inverse
 
     def _durations(self, samples: Samples) -> tuple[np.ndarray, np.ndarray]:
         """Samples per cycle of ``samples`` (in frames at the training rate when both rates are known),

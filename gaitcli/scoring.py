@@ -385,7 +385,8 @@ class SubjectScore(ScoreRow):
             "apd_phase": list(self.apd_phase), "phases": list(self.phases), "z": self.z, "label": self.label,
             "threshold": self.threshold, "false_alarm_rate": self.false_alarm_rate,
             "false_alarm_interval": list(self.false_alarm_interval), "limit_subjects": self.limit_subjects,
-            "cycles_outside_reference": self.cycles_outside_reference, "baselines": dict(self.baselines), "constraint_theta_deg": list(self.constraint_theta_deg),
+            "cycles_outside_reference": self.cycles_outside_reference, "baselines": dict(self.baselines),
+            "constraint_theta_deg": list(self.constraint_theta_deg),
             "constraint_ci_deg": list(self.constraint_ci_deg), "identifiable": list(self.identifiable),
             "files": list(self.files), "file_sha256": list(self.file_sha256), "pipeline": self.pipeline,
             "gait": self.gait.to_json(), "model_sha256": self.model_sha256, "version": self.version,
@@ -600,7 +601,7 @@ def score_subject(model: ReferenceModel, samples: Samples, *, subject: str, side
                             "reference; expected some cycles at the reference's speeds (see assessment_problem)")
     scored = interior.select(inside)
     kept = samples.select(np.isin(samples.cycle, scored.cycle))
-    window = model.smoothing_frames(samples.rate_hz or model.cohort_.get("rate_hz"))
+    window = model.scoring_window(samples)
     apd = cohort_policy_difference(scored, model.policy_.predict, model.constraint_, sigma2, window)
     ci = bootstrap_ci(apd, sigma2, n_boot=n_boot, seed=seed)
     limit = model.healthy_limit(scored)
@@ -653,7 +654,8 @@ def assessment_problem(model: ReferenceModel, samples: Samples,
                 return (f"phase {k} has {n} cycles with samples away from its phase switches; the APD needs at "
                         f"least {min_cycles}", "record more walking on this leg: at least 10 gait cycles")
             return (f"{slower + faster} of {interior.n_cycles()} cycles are {which} than every walk of the healthy "
-                    f"reference, so phase {k} has {n} cycles at the reference's speeds; the APD needs at least {min_cycles} "
+                    f"reference, so phase {k} has {n} cycles at the reference's speeds; the APD needs at least "
+                    f"{min_cycles} "
                     "(the healthy APD changes with speed and is not known at speeds the reference never walked)",
                     "record this leg walking at a speed the reference was recorded at, or score against a "
                     "reference that includes healthy walks at this patient's speed")

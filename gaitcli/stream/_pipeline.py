@@ -116,9 +116,8 @@ def cycle_apd(pipeline: LivePipeline, samples: Samples) -> float:
     """Eq. (11) of one cycle's samples alone, as :func:`gaitcli.scoring.score_subject` computes the APD
     (interior samples, the model's cohort constraints and moving average)."""
     m = pipeline.model
-    window = m.smoothing_frames(samples.rate_hz or m.cohort_.get("rate_hz"))
     return cohort_policy_difference(samples.interior_samples(), m.policy_.predict, m.constraint_, m.sigma2_ref_,
-                                    window).value
+                                    m.scoring_window(samples)).value
 
 
 def join_samples(parts: list[Samples], subject: str) -> Samples:
