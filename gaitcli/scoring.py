@@ -672,7 +672,7 @@ def _group_key(lc: LegCycles, by: str) -> str:
 
 @dataclass(frozen=True, eq=False)
 class ScoreTask:
-    """Worker task of ``gait score``: Algorithm 2 for one subject, side and group."""
+    """Worker task of ``gait score``: :func:`score_subject` for one subject, side and group."""
 
     model: ReferenceModel
     legs: list[LegCycles]

@@ -9,7 +9,7 @@ stream time the pipeline of ``gait score`` (:mod:`gaitcli.stream._pipeline`) on
 the history window: events, cycles, phases.  A cycle is complete once the
 stream has run ``lookahead_s`` past its closing heel strike (Zeni's peak and
 its low-pass filter are then settled); its samples join the leg's last
-``window`` cycles, which are scored by Algorithm 2, unless its gaps fall on a
+``window`` cycles, which are scored as ``gait score`` scores, unless its gaps fall on a
 movement so fast that filling them another way changes its APD by more than
 ``max_gap_effect`` (then it is not assessable, and its row says so).  At the end of the stream
 the last window is analysed up to the final frame, as ``gait score`` analyses a

@@ -1,7 +1,7 @@
 """The one place where ``gait live`` calls the analysis pipeline of ``gait score``.
 
 Everything the live session needs from the library (model loading, the
-model's event/cycle/phase options, per-leg analysis, samples and Algorithm 2)
+model's event/cycle/phase options, per-leg analysis, samples and scoring)
 goes through these functions, so the live session runs exactly the pipeline
 ``gait score`` runs on a file and follows it when that pipeline changes.
 """

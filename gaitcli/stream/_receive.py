@@ -70,7 +70,7 @@ class Scorer:
 
     One job at a time; the cycles that complete while a job runs are scored
     together in the next one, so the session keeps up with the stream
-    however long Algorithm 2 takes.
+    however long scoring takes.
     """
 
     def __init__(self, session: LiveSession):
