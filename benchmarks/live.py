@@ -1,14 +1,17 @@
 """``gait live`` benchmark: CPU at 240 Hz full-body streaming, latency to the JSON line, and a lossy network.
 
-Three parts, all on simulated walkers without foot contacts and a tiny reference trained in the
+Five parts, the first four on simulated walkers without foot contacts and a tiny reference trained in the
 same run (3 subjects x 2 cadences x 8 cycles, ``--events zeni --phases contacts --rbf-step1 20``):
 
 1. **CPU, in process.**  A 240 Hz full-body trial (23 segments, 22 joints) is encoded as MVN
    datagrams (types 02, 20, 25) and fed to a :class:`gaitcli.stream.LiveSession`.  Process CPU
    time is split into stream handling (parse, reassemble, reorder, gap filling, the history
-   window's events, cycles and phases every 0.1 s) and scoring (Algorithm 2 after each cycle),
+   window's events, cycles and phases every 0.2 s) and scoring (Algorithm 2 after each cycle),
    and divided by the stream's duration: the share of one core a live session needs.  The
    baseline, measured in the same run, is parsing alone (``parse_datagram`` of every datagram).
+   The same session is then fed again with each frame's datagrams handed over at the stream's rate
+   (sleeping between frames, no socket or threads): the CPU of the same work done in 1/240 s
+   pieces, which is what the real-time process of part 3 does besides reading the socket.
 2. **Latency.**  For each cycle row: from the moment the datagram that completed it is handed to
    the session to the JSON line written (in process, so the time a datagram spends on the
    loopback interface, a few microseconds, is not included).  The look-ahead (stream time from
@@ -24,10 +27,11 @@ same run (3 subjects x 2 cadences x 8 cycles, ``--events zeni --phases contacts 
    ``gaitcli/sample_data/test`` streamed in process with ``--window 0``: the final APD and label per
    leg against ``gait score`` of the file, then N lossy runs (30 % drop, 5 % reorder, loss seeds
    0..N-1) against the lossless stream, per kind of subject (normal / abnormal), with the dev seeds
-   (0-4, which chose ``LiveOptions.max_gap_effect``) and the held-out seeds (5+) reported apart.
+   (0-74, looked at while choosing ``LiveOptions.max_turn_deg``, ``max_event_effect``,
+   ``gap_clearance_s`` and ``max_angles_gap_s``) and the held-out seeds (75+) reported apart.
 
 Run: ``python benchmarks/live.py [--cycles 20] [--loss-seeds 3] [--sample-seeds 3]`` (about 1-2 minutes on 2 cores);
-``python benchmarks/live.py --only-sample-data --sample-seeds 15`` runs part 5 alone (about 2 minutes).
+``python benchmarks/live.py --only-sample-data --sample-seeds 95`` runs part 5 alone (about 25 minutes).
 ``--identifiability-kmeans N`` measures a proposed change to :mod:`gaitcli.identifiability` (not
 made there): its RBF regression's k-means centres fitted on at most N evenly strided states
 (monkeypatched in this process only, so it changes parts 1, 2 and 4, not the UDP run).
@@ -58,6 +62,9 @@ from gaitcli.stream import LiveOptions, LiveSession, frame_datagrams, impair, lo
 from gaitcli.stream import _live  # noqa: E402
 from gaitcli.stream import _pipeline as pipe  # noqa: E402
 from gaitcli.modelfile import jsonable  # noqa: E402
+from gaitcli.io.mvnx_writer import JOINTS  # noqa: E402
+from gaitcli.stream._buffer import FILLED_FLEXION, interpolate  # noqa: E402
+from gaitcli.stream._frames import FLEXION_JOINTS  # noqa: E402
 from gaitcli.stream._protocol import parse_datagram  # noqa: E402
 
 
@@ -139,6 +146,24 @@ def in_process(model: Path, path: Path) -> dict:
             "lookahead_s": np.array(lookahead), "cycles": sum(st.cycles for st in session.legs.values())}
 
 
+def paced_cpu(model: Path, path: Path) -> float:
+    """CPU seconds of the same in-process session when its datagrams are handed over at the stream's own
+    rate (a frame every 1/rate s, as ``gait stream --speed 1`` sends them), without socket or threads."""
+    rec = read_for_stream(path)
+    frames = list(frame_datagrams(rec))
+    session = LiveSession(load_pipeline(model), LiveOptions())
+    rate = rec.meta.frame_rate_hz
+    c, t0 = time.process_time(), time.perf_counter()
+    for i, f in enumerate(frames):
+        delay = t0 + i / rate - time.perf_counter()
+        if delay > 0:
+            time.sleep(delay)
+        for d in f:
+            session.feed(d)
+    session.finish()
+    return time.process_time() - c
+
+
 def proc_cpu(pid: int) -> float:
     with open(f"/proc/{pid}/stat") as fh:
         fields = fh.read().rsplit(")", 1)[1].split()
@@ -183,11 +208,41 @@ def lossy(model: Path, path: Path, seeds: int) -> list[dict]:
     return out
 
 
-def session_result(pipeline, frames) -> dict:
+def session_result(pipeline, frames, rec=None) -> dict:
     """Per leg of a session fed ``frames``: the last assessable row (None if none), each scored cycle's
-    samples by its first sample counter, and why the other cycles were not scored."""
+    samples by its first sample counter, and why the other cycles were not scored; with ``rec`` (the
+    streamed recording) also the session's interpolated flexion against the file (:func:`fill_errors`)."""
     s = LiveSession(pipeline, LiveOptions())
     rows = [r for f in frames for d in f for r in s.feed(d)] + s.finish()
+    if rec is not None:
+        return {"legs": session_legs(s, rows), "fill": fill_errors(s, rec)}
+    return session_legs(s, rows)
+
+
+def fill_errors(session, rec) -> tuple[np.ndarray, np.ndarray]:
+    """|interpolated - recorded| hip and knee flexion (degrees) at every value the session interpolated: the
+    buffer's fill (:func:`gaitcli.stream._buffer.eno_fill`), and as the baseline the parabola through the two
+    received frames before each gap and the one after it (the fill before issue 21's last change)."""
+    w = session.buffer.window()
+    cols = [list(JOINTS).index(j) for j in FLEXION_JOINTS]
+    flex = w["angles"][:, cols, 2].astype(np.float64)
+    lost = (w["filled"] & FILLED_FLEXION) > 0
+    truth = np.column_stack([rec.joint_angle(j)[:, 2] for j in FLEXION_JOINTS])
+    rows = np.searchsorted(rec.frame_index, w["index"] + session.buffer.first_sample)
+    known = np.flatnonzero(~lost)
+    base = []
+    for t in np.flatnonzero(lost):
+        k = np.searchsorted(known, t)
+        if k < 2 or k >= known.size:
+            base.append(np.full(len(cols), np.nan))
+            continue
+        pts = [(w["index"][j], flex[j]) for j in known[k - 2:k + 1]]
+        base.append(interpolate(w["index"][t], *pts))
+    base = np.array(base).reshape(-1, len(cols))
+    return np.abs(flex[lost] - truth[rows[lost]]).ravel(), np.abs(base - truth[rows[lost]]).ravel()
+
+
+def session_legs(s, rows) -> dict:
     first = s.buffer.first_sample if s.buffer else 0
     out = {}
     for side, st in s.legs.items():
@@ -209,8 +264,11 @@ def same_cycles(lossy: dict, clean: dict, tolerance: int = 2) -> list | None:
     return out
 
 
-#: Loss seeds of the sample-data check: 0-4 chose ``LiveOptions.max_gap_effect`` (dev), 5-14 are held out.
-DEV_SEEDS, HELD_OUT_SEEDS = range(0, 5), range(5, 15)
+#: Loss seeds of the sample-data check: 0-74 were looked at while choosing ``LiveOptions.max_turn_deg``,
+#: ``max_event_effect``, ``gap_clearance_s`` and ``max_angles_gap_s`` (dev), 75-94 are held out.
+DEV_SEEDS, HELD_OUT_SEEDS = range(0, 75), range(75, 95)
+#: Reasons a lossy session gives for a cycle it does not score because of what its lost frames may have taken.
+TURN, EVENTS, NEAR_GAP = "lost at a sharp turn", "events depend on the lost frames", "frames lost too long to bridge"
 
 
 def sample_data(tmp: Path, seeds: range) -> None:
@@ -218,7 +276,8 @@ def sample_data(tmp: Path, seeds: range) -> None:
 
     Per leg and loss seed: when the lossy session scored the same cycles as the lossless one (starts
     within 2 frames), its final APD against the lossless one's (M1: the criterion of #21).  When it
-    marked some of them not assessable (each row says why: frames lost during a fast movement, a gap
+    marked some of them not assessable (each row says why: a frame lost at a sharp turn, events that depend
+    on the lost frames, a gap
     too long to bridge, ...), the final APD of the cycles it scored against the lossless APD of the
     same cycles (M2: what was scored, scored right), and M1 for information.  A leg fails when the
     same cycles were scored and M1 > 10 % (scored from gapped data silently), or M2 > 10 %.
@@ -228,7 +287,7 @@ def sample_data(tmp: Path, seeds: range) -> None:
     cli("train", str(data / "reference"), "-o", str(model), "--events", "zeni", "--phases", "contacts", "--jobs", "1")
     pipeline = load_pipeline(model)
     rel, labels, legs, both_na = [], 0, 0, 0
-    stats = {}
+    stats, fills, misses = {}, {}, []
     for path in sorted((data / "test").glob("*/*.mvnx.gz")):
         kind = path.parent.name.split("_")[1]
         result = CliRunner().invoke(app, ["score", str(model), str(path), "--format", "json", "--jobs", "1"])
@@ -248,14 +307,20 @@ def sample_data(tmp: Path, seeds: range) -> None:
             labels += leg["final"]["label"] == ref[side]["label"]
         for seed in seeds:
             split = "dev" if seed in DEV_SEEDS else "held-out"
-            lossy = session_result(pipeline, impair(frame_datagrams(rec), loss=0.3, reorder=0.05, seed=seed))
+            got = session_result(pipeline, impair(frame_datagrams(rec), loss=0.3, reorder=0.05, seed=seed), rec)
+            lossy = got["legs"]
+            for which, err in zip(("eno", "base"), got["fill"]):
+                fills.setdefault((split, which), []).append(err)
             for side, leg in lossy.items():
                 st = stats.setdefault((split, kind), {"legs": 0, "na": 0, "m1_same": [], "m1_marked": [], "m2": [],
-                                                      "fast": 0, "other": 0, "flips": 0, "na_lossless": 0,
+                                                      "turn": 0, "events": 0, "near_gap": 0, "other": 0, "flips": 0,
+                                                      "na_lossless": 0,
                                                       "only_lossy": 0})
                 st["legs"] += 1
-                st["fast"] += sum("during a fast movement" in r for r in leg["rejected"])
-                st["other"] += sum("during a fast movement" not in r for r in leg["rejected"])
+                st["turn"] += sum(TURN in r for r in leg["rejected"])
+                st["events"] += sum(EVENTS in r for r in leg["rejected"])
+                st["near_gap"] += sum(NEAR_GAP in r for r in leg["rejected"])
+                st["other"] += sum(all(k not in r for k in (TURN, EVENTS, NEAR_GAP)) for r in leg["rejected"])
                 base = clean[side]["final"]
                 if base is None:  # lossless not assessable either (or scored only when lossy)
                     st["na_lossless" if leg["final"] is None else "only_lossy"] += 1
@@ -266,21 +331,32 @@ def sample_data(tmp: Path, seeds: range) -> None:
                     continue
                 m1 = abs(leg["final"]["apd"] / base["apd"] - 1)
                 st["flips"] += leg["final"]["label"] != base["label"]
+                if leg["final"]["label"] != base["label"]:
+                    misses.append(f"{path.name} {side} seed {seed}: label {base['label']} -> {leg['final']['label']} "
+                                  f"(APD {base['apd']:.4g} -> {leg['final']['apd']:.4g}, limit "
+                                  f"{base['threshold']:.4g} -> {leg['final']['threshold']:.4g})")
                 same = same_cycles(leg["cycles"], clean[side]["cycles"])
                 if same is not None and len(same) == len(clean[side]["cycles"]):
                     st["m1_same"].append(m1)
+                    if m1 > 0.1:
+                        misses.append(f"{path.name} {side} seed {seed}: M1 {100 * m1:+.1f} %")
                     continue
                 st["m1_marked"].append(m1)
                 if same is not None:
                     apd = pipe.score(pipeline, pipe.join_samples(same, "live"), subject="live", side=side,
                                      files=("stream",)).apd
                     st["m2"].append(abs(leg["final"]["apd"] / apd - 1))
+                    if st["m2"][-1] > 0.1:
+                        misses.append(f"{path.name} {side} seed {seed}: M2 {100 * st['m2'][-1]:.1f} % "
+                                      f"({len(same)} of {len(clean[side]['cycles'])} cycles scored; not scored: "
+                                      f"{'; '.join(leg['rejected'])})")
     print(f"sample data, {legs} legs of {legs // 2} test recordings, live (--window 0) against gait score of the file:")
     print(f"  APD relative difference: max {max(rel):.1e}, median {np.median(rel):.1e} (goal < 1 %); "
           f"labels equal on {labels} of {legs} ({both_na} legs not assessable, APD left out of the difference)")
     if stats:
         print(f"  30 % loss + 5 % reorder, seeds {seeds.start}-{seeds.stop - 1} (seeds {DEV_SEEDS.start}-"
-              f"{DEV_SEEDS.stop - 1} chose max_gap_effect, the rest are held out); M1 = |lossy / lossless final APD - 1| "
+              f"{DEV_SEEDS.stop - 1} chose the lost-frame rules, the rest are held out); "
+              "M1 = |lossy / lossless final APD - 1| "
               "when the same cycles were scored; M2 = against the lossless APD of the same cycles when the lossy "
               "session marked some not assessable")
 
@@ -288,13 +364,25 @@ def sample_data(tmp: Path, seeds: range) -> None:
         v = np.asarray(v)
         return f"{np.sum(v <= 0.1)} of {v.size} within 10 %" + (f" (max {100 * v.max():.1f} %)" if v.size else "")
 
+    for split in ("dev", "held-out"):
+        if (split, "eno") not in fills:
+            continue
+        e, b = (np.concatenate(fills[split, k]) for k in ("eno", "base"))
+        ok = np.isfinite(b)
+        print(f"  {split:8s} interpolated hip and knee flexion against the file ({ok.sum()} values): the buffer's "
+              f"fill RMS {np.sqrt(np.mean(e[ok] ** 2)):.2f} deg, 99th percentile {np.percentile(e[ok], 99):.2f}, max "
+              f"{e[ok].max():.1f}; baseline (the parabola through the frames before each gap) RMS "
+              f"{np.sqrt(np.mean(b[ok] ** 2)):.2f}, 99th percentile {np.percentile(b[ok], 99):.2f}, max {b[ok].max():.1f}")
     for (split, kind), st in sorted(stats.items()):
         print(f"  {split:8s} {kind:8s}: {st['legs']} legs, {st['na']} not assessable (fewer than 3 cycles "
-              f"left; {st['na_lossless']} of them lossless too); cycles not scored: {st['fast']} frames lost during "
-              f"a fast movement, {st['other']} other "
+              f"left; {st['na_lossless']} of them lossless too); cycles not scored: {st['turn']} a frame lost at a "
+              f"sharp turn, {st['events']} events depend on the lost frames, {st['near_gap']} an event next to a gap "
+              f"too long to bridge, {st['other']} other "
               f"reasons; same cycles as lossless: {len(st['m1_same'])} legs, M1 {pct(st['m1_same'])}; cycles marked: "
               f"{len(st['m1_marked'])} legs, M2 {pct(st['m2'])}, M1 {pct(st['m1_marked'])}; labels changed {st['flips']}; "
               f"scored lossy but not lossless {st['only_lossy']}")
+    for miss in misses:
+        print(f"  more than 10 % off, or label changed: {miss}")
 
 
 def main() -> None:
@@ -303,7 +391,7 @@ def main() -> None:
     parser.add_argument("--loss-seeds", type=int, default=3, help="lossy runs (0 skips part 4)")
     parser.add_argument("--port", type=int, default=9799)
     parser.add_argument("--sample-seeds", type=int, default=-1,
-                        help="part 5: lossy runs per sample recording, seeds 0..N-1 (0-4 dev, 5+ held out; "
+                        help="part 5: lossy runs per sample recording, seeds 0..N-1 (0-74 dev, 75+ held out; "
                              "-1 skips part 5, 0 runs only the lossless one)")
     parser.add_argument("--sample-first-seed", type=int, default=0, help="part 5: first loss seed")
     parser.add_argument("--only-sample-data", action="store_true", help="run part 5 alone")
@@ -337,6 +425,9 @@ def main() -> None:
               f"({handling / max(r['parse_cpu'], 1e-9):.1f} x the baseline; goal < 10 %)")
         print(f"  scoring (Algorithm 2 per cycle): {100 * r['score_cpu'] / d:6.2f} % of one core")
         print(f"  total:                           {100 * r['total_cpu'] / d:6.2f} % of one core")
+        paced = paced_cpu(model, fast)
+        print(f"  the same, datagrams handed over at the stream's rate (no socket, no threads): {100 * paced / d:6.2f} % "
+              f"of one core ({paced / r['total_cpu']:.2f} x the total above: the same work in 1/240 s pieces)")
         lat, sc, la = r["latency_s"] * 1e3, r["score_s"] * 1e3, r["lookahead_s"] * 1e3
         print(f"latency, datagram completing a cycle -> its JSON line: median {np.median(lat):.1f} ms, "
               f"max {lat.max():.1f} ms (goal < 50 ms); of which scoring median {np.median(sc):.1f} ms; "

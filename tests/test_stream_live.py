@@ -183,8 +183,8 @@ def test_lossy_stream_completes_reports_losses_and_gaps(setup):
     assert sum(r["filled_frames"] for r in rows) > 100
     assert all(r["lost_frames"] <= st.lost_frames for r in rows)
     # #21: the final APD within 10 % of the lossless stream's, or the affected cycles marked not assessable
-    # (then what was scored within 10 % of the lossless APD of the same cycles); loss seed 5 is not one of
-    # the seeds (0-4) that chose LiveOptions.max_gap_effect
+    # (then what was scored within 10 % of the lossless APD of the same cycles); LiveOptions.max_turn_deg and
+    # max_event_effect were chosen on the sample data, not on this recording
     assert st.frames > 0 and session.buffer.stats.flexion_from_pose > 100  # lost type 20, pose arrived
     for side in ("left", "right"):
         final = [r for r in rows if r["side"] == side and r["assessable"]][-1]
@@ -205,33 +205,60 @@ def test_lossy_stream_completes_reports_losses_and_gaps(setup):
 
 
 @pytest.mark.slow
-def test_gap_effect_recomputes_the_pipelines_samples_and_marks_what_refilling_moves(setup, monkeypatch):
-    """Refilled with the buffer's own values, a cycle's recomputed (x, u) are the pipeline's: effect exactly 0;
-    refilled with a 5 deg offset, every cycle with interpolated flexion is marked and left out."""
+def test_lost_frame_rules_recompute_the_pipeline_and_mark_what_they_flag(setup, monkeypatch):
+    """Refilled with the buffer's own values, the window's events are the pipeline's (every shift and effect
+    exactly 0) and no frame is off its turn; refilled 6 frames late (every event 6 frames later, so the cycle's
+    phases move), or with every interpolated frame 10 deg off its turn, each checked cycle is marked with its
+    reason and left out of the score."""
     from gaitcli.stream import _live
 
     _, model, path = setup
     pipeline = load_pipeline(model)
     rec = read_for_stream(path)
     frames = list(impair(frame_datagrams(rec), loss=0.3, reorder=0.05, seed=9))
-    monkeypatch.setattr(_live, "alternative_fills", lambda values, filled, index: [values])
-    session = LiveSession(pipeline, LiveOptions())
-    rows = [r for f in frames for d in f for r in session.feed(d)] + session.finish()
-    effects = [r["gap_effect"] for r in rows if r["gap_effect"] is not None]
-    assert len(effects) >= 8 and max(effects) == 0.0
-    assert sum(r["filled_frames"] > 0 for r in rows if r["accepted"]) >= 8  # the check ran on gapped cycles
 
-    def shifted(values, filled, index):
-        out = values.copy()
-        out[filled] += 5.0
-        return [out]
+    def run():
+        session = LiveSession(pipeline, LiveOptions())
+        rows = [r for f in frames for d in f for r in session.feed(d)] + session.finish()
+        assert sum(len(leg.samples) for leg in session.legs.values()) == sum(r["accepted"] for r in rows)
+        return rows
 
-    monkeypatch.setattr(_live, "alternative_fills", shifted)
-    session = LiveSession(pipeline, LiveOptions())
-    rows = [r for f in frames for d in f for r in session.feed(d)] + session.finish()
-    marked = [r for r in rows if "during a fast movement" in (r["reason"] or "")]
-    assert marked and all(r["gap_effect"] > 0.1 and not r["accepted"] for r in marked)
-    assert sum(len(leg.samples) for leg in session.legs.values()) == sum(r["accepted"] for r in rows)
+    monkeypatch.setattr(_live, "one_sided_refill", lambda values, filled, index: values)
+    monkeypatch.setattr(_live, "turn_distance", lambda values, filled, index: np.zeros(len(values)))
+    rows = run()
+    shifts = [r["event_shift_frames"] for r in rows if r["event_shift_frames"] is not None]
+    assert len(shifts) >= 8 and max(shifts) == 0
+    assert [r["event_effect"] for r in rows if r["event_effect"] is not None] == [0.0] * len(shifts)
+    assert [r["turn_deg"] for r in rows if r["turn_deg"] is not None] == [0.0] * len(shifts)
+    assert sum(r["filled_frames"] > 0 for r in rows if r["accepted"]) >= 8  # the checks ran on gapped cycles
+
+    monkeypatch.setattr(_live, "one_sided_refill", lambda values, filled, index: np.roll(values, 6, axis=0))
+    rows = run()
+    marked = [r for r in rows if "events depend on the lost frames" in (r["reason"] or "")]
+    assert len(marked) >= 8 and all(r["event_shift_frames"] >= 6 and r["event_effect"] > 0.1 and not r["accepted"]
+                                    for r in marked)
+
+    monkeypatch.setattr(_live, "one_sided_refill", lambda values, filled, index: values)
+    monkeypatch.setattr(_live, "turn_distance", lambda values, filled, index: 10.0 * filled)
+    rows = run()
+    marked = [r for r in rows if "lost at a sharp turn" in (r["reason"] or "")]
+    assert len(marked) >= 8 and all(r["turn_deg"] == 10.0 and not r["accepted"] for r in marked)
+    assert not [r for r in rows if r["accepted"] and r["filled_frames"]]  # interpolated flexion: all marked
+
+
+def test_gap_distance_measures_events_to_frames_lost_too_long_to_bridge():
+    """Frames 10-16 dropped (the window jumps from index 9 to 17): the cycle's events at rows 2, 12 and 20
+    (stream frames 2, 19, 27) lie 7, 2 and 10 frames from the frames next to the jump (9 and 17)."""
+    from types import SimpleNamespace
+
+    from gaitcli.stream._live import _gap_distance
+
+    index = np.r_[0:10, 17:40]
+    events = SimpleNamespace(heel_strikes=np.array([2, 20]), toe_offs=np.array([12]))
+    lc = SimpleNamespace(events=events)
+    assert _gap_distance(lc, SimpleNamespace(start=2, end=20), index) == 2
+    assert _gap_distance(lc, SimpleNamespace(start=2, end=10), index) == 7  # the toe-off is outside this cycle
+    assert _gap_distance(lc, SimpleNamespace(start=2, end=20), np.arange(40)) is None
 
 
 @pytest.mark.slow

@@ -11,7 +11,8 @@ import pytest
 from gaitcli.io.mvnx_writer import JOINTS
 from gaitcli.stream._assemble import FrameAssembler
 from gaitcli.stream._buffer import (
-    AGREE_FRAMES, FILLED_ANGLES, FILLED_FLEXION, FLEXION_FROM_POSE, FrameBuffer, alternative_fills, interpolate,
+    AGREE_FRAMES, FILLED_ANGLES, FILLED_FLEXION, FLEXION_FROM_POSE, FrameBuffer, eno_fill, interpolate, one_sided_refill,
+    turn_distance,
 )
 from gaitcli.stream._frames import FLEXION_JOINTS, joint_angle_array, joint_point_ids, leg_flexion_from_pose, pose_arrays
 from gaitcli.stream._protocol import (
@@ -152,7 +153,7 @@ def test_one_corrupted_counter_ahead_loses_nothing_but_a_real_outage_is_followed
     assert st.late == 0 and st.lost_frames == 10 and st.out_of_range == 1
 
 
-def test_buffer_fills_short_gaps_with_the_parabola_and_breaks_long_ones():
+def test_buffer_fills_short_gaps_with_the_smoother_parabola_and_breaks_long_ones():
     t = np.arange(60)
     knee = 30 + 20 * np.sin(2 * np.pi * t / 40)  # degrees
     buf = FrameBuffer(max_gap_frames=3, history_frames=100)
@@ -170,7 +171,7 @@ def test_buffer_fills_short_gaps_with_the_parabola_and_breaks_long_ones():
     assert list(w["index"]) == [i for i in t if i not in {30, 31, 32, 33, 34}]
     got = {int(i): float(a) for i, a in zip(w["index"], w["angles"][:, 15, 2])}
     for i in (10, 11):
-        expect = interpolate(i, (8, knee[8]), (9, knee[9]), (12, knee[12]))
+        expect = eno_fill(i, (8, knee[8]), (9, knee[9]), (12, knee[12]), (13, knee[13]))
         assert got[i] == pytest.approx(expect, abs=1e-4)
         assert abs(got[i] - knee[i]) < 0.15  # the parabola stays within 0.15 deg of the true curve
     assert int(np.count_nonzero(w["filled"] & FILLED_ANGLES)) == 2
@@ -240,17 +241,70 @@ def test_buffer_takes_lost_flexion_from_the_pose_once_the_two_agree():
     assert buf.stats.flexion_from_pose == 3 and buf.stats.filled_flexion == 2
 
 
-def test_alternative_fills_are_the_line_and_the_parabola_through_the_next_frame():
-    t = np.arange(12)
-    values = np.column_stack([2 + 0.5 * t - 0.1 * t**2, -1.0 + 0.3 * t])
-    filled = np.zeros(12, bool)
-    filled[[5, 6, 11]] = True
-    line, after = alternative_fills(values, filled, t)
-    np.testing.assert_allclose(after, values, atol=1e-12)  # a parabola through 4, 7, 8 is the quadratic itself
-    expect = values[4] + (t[5:7, None] - 4) / 3 * (values[7] - values[4])
-    np.testing.assert_allclose(line[5:7], expect, atol=1e-12)
-    assert abs(line[5, 0] - values[5, 0]) > 0.1  # the straight line cuts the curve (first column is curved)
-    np.testing.assert_array_equal(line[11], values[11])  # a gap at the end keeps its values
+def test_buffer_bridges_a_long_joint_angle_outage_when_the_pose_carries_the_flexion():
+    """Type 20 lost for frames 20-29 (10 > max_gap_frames): with ``angles_gap_frames=20`` the frames are kept,
+    hip and knee flexion from the pose, the other joints on straight lines; without it they are dropped."""
+    t = np.arange(60)
+    hip, knee = 10 + 25 * np.sin(2 * np.pi * t / 30), 35 + 30 * np.sin(2 * np.pi * t / 30 + 1)
+    elbow = list(JOINTS).index("jRightElbow")
+    windows = {}
+    for limit in (None, 20):
+        buf = FrameBuffer(max_gap_frames=3, history_frames=100, angles_gap_frames=limit)
+        for i in t:
+            ang, pos, quat = sagittal_frame(hip[i], knee[i])
+            ang[elbow] = (0.0, 0.0, float(i))  # a joint the analysis does not use, moving 1 deg per frame
+            if 20 <= i < 30:
+                ang[:] = np.nan
+            buf.push(int(i), ang, pos, quat)
+        buf.flush()
+        windows[limit] = buf.window()
+    assert list(windows[None]["index"]) == [i for i in t if not 20 <= i < 30]
+    w = windows[20]
+    assert list(w["index"]) == list(t)
+    lost = slice(20, 30)
+    assert np.all(w["filled"][lost] & FILLED_ANGLES) and np.all(w["filled"][lost] & FLEXION_FROM_POSE)
+    assert not np.any(w["filled"][lost] & FILLED_FLEXION)
+    got = w["angles"][:, [list(JOINTS).index(j) for j in FLEXION_JOINTS], 2]
+    assert np.abs(got[lost] - np.column_stack([hip, knee, hip, knee])[lost]).max() < 1e-3
+    np.testing.assert_allclose(w["angles"][lost, elbow, 2], t[lost], atol=1e-4)  # the straight line 19 -> 30
+
+
+def test_eno_fill_takes_the_parabola_on_the_smooth_side_of_a_turn():
+    """A knee that stops flexing at frame 10 and extends 5 deg per frame after it, frame 11 lost: the parabola
+    through 9, 10, 12 cuts across the turn; the one through 10, 12, 13 lies on the straight extension (exact)."""
+    def knee(t):
+        return t if t <= 10 else 10 - 5 * (t - 10)
+
+    before, left, right, after = ((t, np.array([knee(t)], float)) for t in (9, 10, 12, 13))
+    assert eno_fill(11, before, left, right, after)[0] == pytest.approx(5.0, abs=1e-12)
+    assert abs(interpolate(11, before, left, right)[0] - 5.0) > 1.0
+    # on a smooth curve the two parabolas agree with the curve: either choice is exact for a quadratic
+    q = [(t, np.array([0.3 * t * t - 2 * t + 1])) for t in (9, 10, 12, 13)]
+    assert eno_fill(11, *q)[0] == pytest.approx(0.3 * 121 - 22 + 1, abs=1e-9)
+    # without the frame after the gap: the parabola through the frames before; without either: a straight line
+    assert eno_fill(11, before, left, right, None)[0] == pytest.approx(interpolate(11, before, left, right)[0])
+    assert eno_fill(11, None, left, right, None)[0] == pytest.approx(5.0)
+
+
+def test_one_sided_refill_and_turn_distance():
+    """A quadratic is continued exactly from either side (distance 0); a lost peak of 30 - 3 |t - 10| that was
+    interpolated to 28 is continued to 30 from both sides (distance 2); a frame without three received
+    frames on both sides keeps its value."""
+    t = np.arange(20)
+    values = np.column_stack([30 - 3 * np.abs(t - 10.0), 0.5 * t**2 - t])
+    filled = np.zeros(20, bool)
+    filled[[4, 10, 18]] = True
+    given = values.copy()
+    given[10, 0] = 28.0  # the parabola through 8, 9, 11 (and 9, 11, 12): vertex 28 at frame 10
+    given[18, 1] += 1.0
+    assert interpolate(10, (8, 24.0), (9, 27.0), (11, 27.0)) == pytest.approx(28.0)
+    refill = one_sided_refill(given, filled, t)
+    assert refill[10, 0] == pytest.approx(30.0, abs=1e-12) and refill[4, 1] == pytest.approx(values[4, 1], abs=1e-12)
+    assert refill[18, 1] == given[18, 1]  # one received frame after it
+    np.testing.assert_array_equal(refill[~filled], given[~filled])
+    dist = turn_distance(given, filled, t)
+    assert dist[10] == pytest.approx(2.0, abs=1e-12) and dist[4] == pytest.approx(0.0, abs=1e-12)
+    assert dist[18] == 0 and not dist[~filled].any()
 
 
 def mutate(data: bytes, rng) -> bytes:

@@ -9,9 +9,12 @@ definition), once the stream has shown that the two agree (the last
 :data:`AGREE_FRAMES` frames with both messages within ``pose_flexion_tol_deg``).
 What is still missing is interpolated: :class:`FrameBuffer` fills a gap of at
 most ``max_gap_frames`` frames in a channel (joint angles; segment pose; leg
-flexion) with the parabola through the received frames on either side
-(:func:`interpolate`; quaternions normalised afterwards), and marks those
-frames as filled.  A longer gap is not bridged: the frames whose channel
+flexion) once the second received frame after it has arrived, with the smoother
+of the two parabolas through received frames on either side (:func:`eno_fill`;
+quaternions normalised afterwards), and marks those frames as filled.
+:func:`one_sided_refill` and :func:`turn_distance` read the filled frames a
+second way, from one side, which ``gait live`` uses to find the cycles whose
+lost frames may have taken what no interpolation restores.  A longer gap is not bridged: the frames whose channel
 cannot be filled are left out, so the frame numbers jump there and
 :func:`gaitcli.cycles.segment_cycles` rejects any cycle across it ("gap in frame
 numbers"): a cycle is never scored from gapped data silently.
@@ -108,27 +111,79 @@ def interpolate(t: int, before, left, right) -> np.ndarray:
     return l0 * v0 + l1 * v1 + l2 * v2
 
 
-def alternative_fills(values: np.ndarray, filled: np.ndarray, index: np.ndarray) -> list[np.ndarray]:
-    """``values`` (n, m) with its filled frames filled two other ways: straight lines, and parabolas
-    through the first received frame after the gap instead of the one before (:func:`interpolate`).
+def _curvature(a, b, c) -> np.ndarray:
+    """Absolute second divided difference of three ``(index, values)`` points (per component)."""
+    (t0, v0), (t1, v1), (t2, v2) = a, b, c
+    return np.abs(((v2 - v1) / (t2 - t1) - (v1 - v0) / (t1 - t0)) / (t2 - t0))
 
-    Where the buffer's parabola is a good model of the lost frames the three
-    agree; where the motion changes fast around a gap they differ, and by how
-    much bounds what the gap can do to anything computed from the values.
-    Gaps at the ends of ``values`` keep their values.
+
+def eno_fill(t, before, left, right, after) -> np.ndarray:
+    """Values at frame(s) ``t`` inside a gap: per component the smoother of two parabolas.
+
+    The parabola through ``before``, ``left``, ``right`` (:func:`interpolate`)
+    and the one through ``left``, ``right``, ``after`` (``after``: the first
+    frame received after ``right``); for each component the one whose second
+    divided difference is smaller (the ENO choice of stencil, Harten, Engquist,
+    Osher & Chakravarthy 1987).  Where the motion turns sharply next to the
+    gap, e.g. the simulated knee that starts extending 25 deg per frame after
+    its swing peak, the parabola across the turn is off by up to 12 deg and the
+    one on the smooth side of it by about 1 deg.  With ``before`` or ``after``
+    None the other parabola is used; with both None, a straight line.
     """
-    line, after = values.copy(), values.copy()
+    if after is None:
+        return interpolate(t, before, left, right)
+    nxt = interpolate(t, after, left, right)  # a parabola through three points: their order is free
+    if before is None:
+        return nxt
+    smoother = _curvature(left, right, after) < _curvature(before, left, right)
+    return np.where(smoother, nxt, interpolate(t, before, left, right))
+
+
+def _quadratic_at(t: np.ndarray, ts: np.ndarray, vs: np.ndarray) -> np.ndarray:
+    """Row by row, the parabola through ``(ts[i, j], vs[i, j])``, j = 0..2, at ``t[i]``: shape (m, c)."""
+    d = t[:, None] - ts  # (m, 3)
+    w = np.stack([d[:, 1] * d[:, 2] / ((ts[:, 0] - ts[:, 1]) * (ts[:, 0] - ts[:, 2])),
+                  d[:, 0] * d[:, 2] / ((ts[:, 1] - ts[:, 0]) * (ts[:, 1] - ts[:, 2])),
+                  d[:, 0] * d[:, 1] / ((ts[:, 2] - ts[:, 0]) * (ts[:, 2] - ts[:, 1]))], axis=1)
+    return np.einsum("mj,mjc->mc", w, vs)
+
+
+def one_sided_refill(values: np.ndarray, filled: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """``values`` (n, m) with each filled frame refilled from one side of it.
+
+    For a filled frame, the parabolas through the three received frames
+    before it and through the three after it are extended to it; per
+    component the one nearer the frame's fill replaces it.  Where the motion
+    is smooth both continuations pass close to the fill.  Where a lost frame
+    is the corner of a sharp turn (the simulated knee's swing peak, the toe
+    leaving the ground), every interpolation cuts the corner and the nearer
+    continuation is still far from it: the difference (:func:`turn_distance`)
+    measures what the gap may have taken, and the refilled values are a
+    second, equally plausible reading of the lost frames (``gait live``
+    re-detects the events on them).  Frames without three received frames on
+    both sides keep their values.
+    """
+    out = values.copy()
     known = np.flatnonzero(~filled)
-    for s in np.flatnonzero(filled & ~np.r_[False, filled[:-1]]):
-        e = s + int(np.argmin(filled[s:])) if not filled[s:].all() else filled.size
-        if s == 0 or e == filled.size:
-            continue
-        t = index[s:e, None].astype(np.float64)
-        left, right = (index[s - 1], values[s - 1]), (index[e], values[e])
-        nxt = known[known > e]
-        line[s:e] = interpolate(t, None, left, right)
-        after[s:e] = interpolate(t, (index[nxt[0]], values[nxt[0]]) if nxt.size else None, left, right)
-    return [line, after]
+    lost = np.flatnonzero(filled)
+    k = np.searchsorted(known, lost)
+    ok = (k >= 3) & (k + 3 <= known.size)
+    lost, k = lost[ok], k[ok]
+    if not lost.size:
+        return out
+    t = index[lost].astype(np.float64)
+    before = known[k[:, None] + np.arange(-3, 0)]
+    after = known[k[:, None] + np.arange(0, 3)]
+    ext = np.stack([_quadratic_at(t, index[js].astype(np.float64), values[js].astype(np.float64))
+                    for js in (before, after)])  # (2, m, c)
+    near = np.abs(ext[1] - values[lost]) < np.abs(ext[0] - values[lost])
+    out[lost] = np.where(near, ext[1], ext[0])
+    return out
+
+
+def turn_distance(values: np.ndarray, filled: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """Per frame, the largest component of ``|one_sided_refill - values|`` (0 on received frames)."""
+    return np.abs(one_sided_refill(values, filled, index) - values).max(axis=1, initial=0.0)
 
 
 def pose_usable(pos: np.ndarray, quat: np.ndarray) -> bool:
@@ -157,8 +212,9 @@ class _Row:
 
 # channels: joint angles, segment pose, hip and knee flexion (received or from the pose)
 _ANGLES, _POSE, _FLEX = 0, 1, 2
-# channel states in _Row.state[c]: 0 missing (may still be filled), 1 received, 2 filled, 3 unfillable
-_MISSING, _OK, _FILLED, _DEAD = 0, 1, 2, 3
+# channel states in _Row.state[c]: 0 missing (may still be filled), 1 received, 2 filled, 3 unfillable,
+# 4 in a gap whose far side has arrived (filled when the frame after that arrives: eno_fill)
+_MISSING, _OK, _FILLED, _DEAD, _AWAIT = 0, 1, 2, 3, 4
 
 
 class FrameBuffer:
@@ -175,11 +231,20 @@ class FrameBuffer:
     pose_flexion_tol_deg : float or None, default=0.5
         Largest difference between received and pose-computed flexion for the
         two to count as agreeing (None: never use the pose for lost angles).
+    angles_gap_frames : int or None, default=None
+        Longest run of frames without joint angles (type 20) that is bridged
+        when their hip and knee flexion is known otherwise (from the pose, or
+        interpolated within ``max_gap_frames``); a run longer than
+        ``max_gap_frames`` is bridged with straight lines.  Only hip and knee
+        flexion are analysed; the other angles are kept for ``--record``.
+        None: ``max_gap_frames``.
     """
 
     def __init__(self, max_gap_frames: int = 6, history_frames: int = 2400, spool: BinaryIO | None = None,
-                 pose_flexion_tol_deg: float | None = 0.5):
+                 pose_flexion_tol_deg: float | None = 0.5, angles_gap_frames: int | None = None):
         self.max_gap_frames = max_gap_frames
+        angles_gap = max_gap_frames if angles_gap_frames is None else max(angles_gap_frames, max_gap_frames)
+        self._gap_limit = {_ANGLES: angles_gap, _POSE: max_gap_frames, _FLEX: max_gap_frames}
         self.history_frames = history_frames
         self.spool = spool
         self.pose_flexion_tol_deg = pose_flexion_tol_deg
@@ -195,6 +260,7 @@ class FrameBuffer:
         self._offset = 0
         self._valid: list[tuple[int, np.ndarray] | None] = [None] * 3  # last received (index, values) per channel
         self._before: list[tuple[int, np.ndarray] | None] = [None] * 3  # the one received before it
+        self._gap: list[tuple | None] = [None] * 3  # per channel: (rows, before, left, right) awaiting `after`
         self._counts = {"frames": 0, "filled_angles": 0, "filled_pose": 0, "filled_flexion": 0,
                         "flexion_from_pose": 0, "dropped": 0, "breaks": 0}
         self.total = 0
@@ -259,6 +325,9 @@ class FrameBuffer:
 
     def flush(self) -> int:
         """End of stream: frames still waiting for a channel are dropped; return frames made final."""
+        for c, gap in enumerate(self._gap):
+            if gap is not None:
+                self._fill_gap(c, gap, None)
         for row in self._pending:
             row.state = [_DEAD if s == _MISSING else s for s in row.state]
         return self._finalise(final=True)
@@ -271,22 +340,35 @@ class FrameBuffer:
         return np.concatenate([row.pos.reshape(-1), row.quat.reshape(-1)])
 
     def _resolve(self, c: int, index: int, ok: bool, row: _Row) -> None:
-        last = self._valid[c]
+        last, near = self._valid[c], self._gap_limit[c]
+        gap = self._gap[c]
+        if gap is not None and (ok or index - gap[3][0] > near):  # the gap's frame `after` is here or never comes
+            after = (index, self._values(row, c)) if ok and index - gap[3][0] - 1 <= near else None
+            self._fill_gap(c, gap, after)
         waiting = [r for r in self._pending if r.state[c] == _MISSING and r is not row]
         if ok:
             now = self._values(row, c)
-            if waiting and last is not None and index - last[0] - 1 <= self.max_gap_frames:
-                before = self._before[c]
+            bridged = last is not None and index - last[0] - 1 <= near
+            if waiting and bridged:
                 for r in waiting:
-                    self._fill(r, c, interpolate(r.index, before, last, (index, now)))
+                    r.state[c] = _AWAIT
+                self._gap[c] = (waiting, self._before[c], last, (index, now))
             else:
                 for r in waiting:
                     r.state[c] = _DEAD
-            self._before[c] = last if last is not None and index - last[0] - 1 <= self.max_gap_frames else None
+            self._before[c] = last if bridged else None
             self._valid[c] = (index, now)
-        elif last is None or index - last[0] > self.max_gap_frames:
+        elif last is None or index - last[0] > near:
             for r in waiting + [row]:
                 r.state[c] = _DEAD
+
+    def _fill_gap(self, c: int, gap: tuple, after) -> None:
+        rows, before, left, right = gap
+        if right[0] - left[0] - 1 > self.max_gap_frames:  # a long gap of the joint angles: straight lines
+            before = after = None
+        for r in rows:
+            self._fill(r, c, eno_fill(r.index, before, left, right, after))
+        self._gap[c] = None
 
     def _fill(self, r: _Row, c: int, values: np.ndarray) -> None:
         if c == _FLEX:
@@ -305,7 +387,7 @@ class FrameBuffer:
 
     def _finalise(self, final: bool) -> int:
         done = 0
-        while self._pending and all(s != _MISSING for s in self._pending[0].state):
+        while self._pending and all(s != _MISSING and s != _AWAIT for s in self._pending[0].state):
             row = self._pending.pop(0)
             if _DEAD in row.state:
                 self._counts["dropped"] += 1

@@ -15,6 +15,8 @@ datagram's pairs are body joints.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 from gaitcli.io.mvnx_writer import JOINTS, SEGMENTS
@@ -81,19 +83,30 @@ def _joint_rows(parent: np.ndarray, child: np.ndarray, base: int) -> np.ndarray:
     return np.where(_PAIR_CODES[at] == code, _PAIR_INDEX[at], -1)
 
 
+@lru_cache(maxsize=8)
+def _rows_of(pairs: bytes) -> tuple[np.ndarray, np.ndarray]:
+    """Joint rows of a datagram's (parent, child) point IDs (uint32 pairs as bytes) and the items that are body
+    joints.  A stream sends the same pairs every frame, so this runs once per stream, not per frame."""
+    ids = np.frombuffer(pairs, dtype=np.uint32).reshape(-1, 2).astype(np.int64)
+    rows = _joint_rows(ids[:, 0], ids[:, 1], 256)
+    if np.count_nonzero(rows >= 0) < ids.shape[0] // 2:
+        alt = _joint_rows(ids[:, 0], ids[:, 1], 100)
+        if np.count_nonzero(alt >= 0) > np.count_nonzero(rows >= 0):
+            rows = alt
+    ok = rows >= 0
+    rows = rows[ok]
+    rows.setflags(write=False)
+    ok.setflags(write=False)
+    return rows, ok
+
+
 def joint_angle_array(items: Items | None) -> np.ndarray:
     """Type 20 items to joint angles (22, 3) in :data:`JOINTS` order (degrees); NaN where absent."""
     out = np.full((N_JOINTS, 3), np.nan, dtype=np.float32)
     if items is None or items.ids.shape[0] == 0:
         return out
-    parent, child = items.ids[:, 0].astype(np.int64), items.ids[:, 1].astype(np.int64)
-    rows = _joint_rows(parent, child, 256)
-    if np.count_nonzero(rows >= 0) < items.ids.shape[0] // 2:
-        alt = _joint_rows(parent, child, 100)
-        if np.count_nonzero(alt >= 0) > np.count_nonzero(rows >= 0):
-            rows = alt
-    ok = rows >= 0
-    out[rows[ok]] = items.values[ok]
+    rows, ok = _rows_of(np.ascontiguousarray(items.ids, dtype=np.uint32).tobytes())
+    out[rows] = items.values[ok]
     return out
 
 

@@ -9,9 +9,11 @@ stream time the pipeline of ``gait score`` (:mod:`gaitcli.stream._pipeline`) on
 the history window: events, cycles, phases.  A cycle is complete once the
 stream has run ``lookahead_s`` past its closing heel strike (Zeni's peak and
 its low-pass filter are then settled); its samples join the leg's last
-``window`` cycles, which are scored as ``gait score`` scores, unless its gaps fall on a
-movement so fast that filling them another way changes its APD by more than
-``max_gap_effect`` (then it is not assessable, and its row says so).  At the end of the stream
+``window`` cycles, which are scored as ``gait score`` scores, unless what its lost
+frames may have taken is too much to score it: a frame lost at a sharp turn of the hip
+or knee (``max_turn_deg``), or events that move when the lost segment positions are
+read another way (``max_event_effect``); then it is not assessable and its row says why.
+At the end of the stream
 the last window is analysed up to the final frame, as ``gait score`` analyses a
 file up to its end, so with ``window = 0`` (all cycles) the final score of each
 leg is the score ``gait score`` gives the recorded frames.
@@ -36,10 +38,13 @@ from gaitcli.kinematics import JOINTS as LEG_JOINTS
 from gaitcli.recording import LEG_SEGMENTS, Recording, RecordingMeta
 from gaitcli.stream import _pipeline as pipe
 from gaitcli.stream._assemble import FrameAssembler, StreamFrame
-from gaitcli.stream._buffer import FILLED_FLEXION, FLEXION_FROM_POSE, FrameBuffer, alternative_fills
+from gaitcli.stream._buffer import (
+    FILLED_FLEXION, FILLED_POSE, FLEXION_FROM_POSE, FrameBuffer, one_sided_refill, turn_distance,
+)
 from gaitcli.stream._frames import joint_angle_array, pose_arrays
 from gaitcli.stream._protocol import parse_datagram
 
+_LEG_SEGS = [SEGMENTS.index(s) for s in LEG_SEGMENTS]
 #: Frames held while the rate is estimated (the time codes must span 1 s before that).
 MAX_EARLY = 4800
 #: Frame rates MVN records at; an estimate within 1 % of one is snapped to it.
@@ -65,15 +70,41 @@ class LiveOptions:
         Reorder window of the assembler.
     max_gap_s : float, default=0.05
         Longest gap of a channel that is interpolated (longer gaps break cycles).
+    max_angles_gap_s : float, default=0.5
+        Longest run of frames whose joint angles (type 20) were lost that is
+        kept when their hip and knee flexion is known (from the pose): the
+        other joints' angles, which the analysis does not use, are bridged with
+        straight lines for ``--record``.  At 30 % loss, 7 or more lost type-20
+        datagrams in a row otherwise dropped two thirds of the frames lost from
+        the analysis (and the cycles across them).
     max_filled : float, default=0.5
         A cycle with a larger share of frames with interpolated hip and knee
         flexion is not assessable.
-    max_gap_effect : float, default=0.1
-        A cycle is not assessable when filling its interpolated flexion another
-        way (:func:`~gaitcli.stream._buffer.alternative_fills`) changes its own
-        APD by more than this share: lost frames during a fast movement, which
-        no interpolation can restore (README "gait live": measured on the
-        sample data, loss seeds 0-4).
+    max_turn_deg : float, default=3.0
+        A cycle is not assessable when, in it or within half a derivative
+        window of it, a frame's interpolated hip or knee flexion is further
+        than this from where the motion on either side of the gap leads
+        (:func:`~gaitcli.stream._buffer.turn_distance`, degrees): a frame lost
+        at a sharp turn, which no interpolation restores.
+    max_event_effect : float, default=0.1
+        A cycle is not assessable when its events, and with them its phases,
+        depend on what was lost: the window's interpolated segment positions
+        are read from one side of each gap instead
+        (:func:`~gaitcli.stream._buffer.one_sided_refill`), the events found
+        again, and when that moves a heel strike or the toe-off of the cycle
+        and changes the cycle's own APD by more than this share (or leaves no
+        such cycle), it is marked.  On the simulated sample data a toe-off in
+        a flat trough jumps some 20 frames to the trough's other end, and a
+        toe-off 3 frames later doubles a cycle's APD.  ``max_turn_deg`` was
+        chosen on the sample data with loss seeds 0-14, this limit on seeds
+        0-74 (README "gait live").
+    gap_clearance_s : float, default=0.1
+        A cycle is not assessable when one of its heel strikes or its toe-off
+        lies closer than this to frames lost too long to bridge: the event
+        detectors' low-pass filter runs across the jump in frame numbers (a
+        step's effect through Zeni's 6 Hz filter falls below 3 % of its peak
+        0.1 s away; found on held-out loss seed 20 of the sample data, where a
+        heel strike 6 frames after such a gap moved 2 frames).
     lookahead_s : float, default=0.6
         Stream time after a cycle's closing heel strike before it is final.
     step_s : float, default=0.2
@@ -100,8 +131,11 @@ class LiveOptions:
     rate_hz: float | None = None
     reorder_frames: int = 8
     max_gap_s: float = 0.05
+    max_angles_gap_s: float = 0.5
     max_filled: float = 0.5
-    max_gap_effect: float = 0.1
+    max_turn_deg: float = 3.0
+    max_event_effect: float = 0.1
+    gap_clearance_s: float = 0.1
     lookahead_s: float = 0.6
     step_s: float = 0.2
     subject: str = "live"
@@ -164,6 +198,7 @@ class LiveSession:
         self.lengths: dict | None = None
         self._early: list[StreamFrame] = []
         self._next_analysis = 0
+        self._refilled: dict = {}
 
     # -- input ------------------------------------------------------------------------------------------
     def feed(self, data: bytes) -> list[dict]:
@@ -215,7 +250,8 @@ class LiveSession:
                 self.notes.append(f"the stream carries no {what}; enable it in MVN's Network Streamer")
         history_s = 2 * self.pipeline.max_cycle_s + self.options.lookahead_s + 2.0
         self.buffer = FrameBuffer(max(0, int(round(self.options.max_gap_s * self.rate_hz))),
-                                  int(math.ceil(history_s * self.rate_hz)), self.spool)
+                                  int(math.ceil(history_s * self.rate_hz)), self.spool,
+                                  angles_gap_frames=int(round(self.options.max_angles_gap_s * self.rate_hz)))
         early, self._early = self._early, []
         rows = []
         for frame in early:
@@ -223,20 +259,21 @@ class LiveSession:
         return rows
 
     # -- analysis ---------------------------------------------------------------------------------------
-    def recording(self, win: np.ndarray) -> Recording:
-        """A :class:`Recording` of buffered frames (the leg segments' pose, all joints)."""
+    def recording(self, win: np.ndarray, pos: np.ndarray | None = None) -> Recording:
+        """A :class:`Recording` of buffered frames (the leg segments' pose, all joints); ``pos`` replaces
+        the frames' segment positions (``win["pos"]``)."""
         if self.lengths is None and win.size >= self.rate_hz:
             self.lengths = link_points(win)
         meta = RecordingMeta("mvnx", "4", float(self.rate_hz), subject_label=self.options.subject,
                              configuration="FullBody", segments=SEGMENTS, joints=tuple(JOINTS),
                              points=self.lengths or {}, app_build="gaitcli stream")
-        seg = [SEGMENTS.index(s) for s in LEG_SEGMENTS]
         index = win["index"].astype(np.int64)
         return Recording(
             path=self.options.source, meta=meta, frame_index=index, time_s=index / self.rate_hz,
             joint_angles=as_recorded(win["angles"]),
-            positions={s: as_recorded(win["pos"][:, i]) for s, i in zip(LEG_SEGMENTS, seg)},
-            orientations={s: as_recorded(win["quat"][:, i]) for s, i in zip(LEG_SEGMENTS, seg)},
+            positions={s: as_recorded((win["pos"] if pos is None else pos)[:, i])
+                       for s, i in zip(LEG_SEGMENTS, _LEG_SEGS)},
+            orientations={s: as_recorded(win["quat"][:, i]) for s, i in zip(LEG_SEGMENTS, _LEG_SEGS)},
         )
 
     def _analyse(self, final: bool) -> list[dict]:
@@ -246,6 +283,7 @@ class LiveSession:
         rec = self.recording(win)
         horizon = win.size if final else win.size - int(round(self.options.lookahead_s * self.rate_hz))
         rows = []
+        self._refilled = {}  # per analysis: the events of the window with its lost positions refilled
         for side, state in self.legs.items():
             try:
                 lc = pipe.analyse(self.pipeline, rec, side, self.options.subject)
@@ -273,16 +311,28 @@ class LiveSession:
         if accepted and filled > o.max_filled * (cycle.end - cycle.start):
             accepted, reason = False, f"{filled} of {cycle.end - cycle.start} frames interpolated (lost in the stream)"
         samples = pipe.cycle_samples(lc, cycle) if accepted else None
-        effect = self._gap_effect(side, rec, win, cycle, samples) if samples is not None else None
-        if effect is not None and effect > o.max_gap_effect:
+        near = _gap_distance(lc, cycle, win["index"]) if samples is not None else None
+        if near is not None and near < o.gap_clearance_s * self.rate_hz:
             accepted, reason, samples = False, (
-                f"frames lost during a fast movement: filling the {filled} interpolated frames another way changes "
-                f"the cycle's APD by {100 * effect:.0f} % (limit {100 * o.max_gap_effect:.0f} %)"), None
+                f"an event {near} frames from frames lost too long to bridge (closer than {o.gap_clearance_s:g} s, "
+                "its detection filter runs across the gap)"), None
+        turn = self._turn(side, rec, win, cycle) if samples is not None else None
+        if turn is not None and turn > o.max_turn_deg:
+            accepted, reason, samples = False, (
+                f"a frame lost at a sharp turn: its interpolated hip or knee flexion is {turn:.1f} deg from where "
+                f"the motion on either side leads (limit {o.max_turn_deg:g} deg)"), None
+        shift, effect = self._event_effect(side, win, lc, cycle, samples) if samples is not None else (None, None)
+        if effect is not None and effect > o.max_event_effect:
+            accepted, reason, samples = False, (
+                f"its events depend on the lost frames: with the lost segment positions read from one side, a "
+                f"heel strike or toe-off moves {shift} frames and the cycle's APD by {100 * effect:.0f} % "
+                f"(limit {100 * o.max_event_effect:.0f} %)"), None
         row = {"type": "cycle", "subject": o.subject, "side": side, "cycle": state.cycles,
                "start_s": int(win["index"][cycle.start]) / self.rate_hz, "end_s": end_index / self.rate_hz}
         row.update(pipe.cycle_summary(lc, cycle))
         row.update(accepted=accepted, reason=reason, filled_frames=filled,
-                   pose_flexion_frames=int(np.count_nonzero(flags & FLEXION_FROM_POSE)), gap_effect=effect)
+                   pose_flexion_frames=int(np.count_nonzero(flags & FLEXION_FROM_POSE)), turn_deg=turn,
+                   event_shift_frames=shift, event_effect=effect)
         if samples is not None:
             state.samples.append(samples)
             state.starts.append(int(win["index"][cycle.start]))
@@ -295,25 +345,51 @@ class LiveSession:
             return None
         return self._scored(side, [row], list(state.samples), samples is not None)[0]
 
-    def _gap_effect(self, side: str, rec: Recording, win: np.ndarray, cycle, samples) -> float:
-        """Largest relative change of the cycle's APD when its interpolated flexion is filled another way.
-
-        0 when the cycle and the derivative window around it have no
-        interpolated flexion (a lossless stream costs nothing here).
-        """
+    def _turn(self, side: str, rec: Recording, win: np.ndarray, cycle) -> float:
+        """Largest :func:`~gaitcli.stream._buffer.turn_distance` of the leg's interpolated hip and knee flexion
+        in the cycle and half a derivative window around it (degrees; 0 without interpolated frames there)."""
         half = self.pipeline.pipeline.derivative.window_frames(self.rate_hz) // 2
+        a, b = max(0, cycle.start - half), min(win.size, cycle.end + half)
         filled = (win["filled"] & FILLED_FLEXION) > 0
-        if not filled[max(0, cycle.start - half):cycle.end + half].any():
+        if not filled[a:b].any():
             return 0.0
-        pad = half + self.buffer.max_gap_frames + 2
-        lo, hi = max(0, cycle.start - pad), min(win.size, cycle.end + pad)
+        pad = 3 * (self.buffer.max_gap_frames + 1)  # three received frames on either side of a gap
+        lo, hi = max(0, a - pad), min(win.size, b + pad)
         flex = np.column_stack([rec.joint_angle(j)[lo:hi, FLEXION] for j in LEG_JOINTS[side]])
+        return float(turn_distance(flex, filled[lo:hi], win["index"][lo:hi])[a - lo:b - lo].max())
+
+    def _event_effect(self, side: str, win: np.ndarray, lc, cycle, samples) -> tuple[int, float]:
+        """How far the cycle's heel strikes and toe-off move (frames) when the window's interpolated segment
+        positions are refilled from one side (:func:`~gaitcli.stream._buffer.one_sided_refill`; the window is
+        analysed once per analysis and leg), and the relative change of the cycle's own APD with the events
+        and phases found then (0 when nothing moved; infinite when that reading has no such cycle)."""
+        filled = (win["filled"] & FILLED_POSE) > 0
+        if not filled.any():
+            return 0, 0.0
+        if side not in self._refilled:
+            pos = win["pos"].copy()
+            legs = pos[:, _LEG_SEGS].reshape(win.size, -1).astype(np.float64)
+            pos[:, _LEG_SEGS] = one_sided_refill(legs, filled, win["index"]).reshape(win.size, len(_LEG_SEGS), 3)
+            try:
+                self._refilled[side] = pipe.analyse(self.pipeline, self.recording(win, pos), side, self.options.subject)
+            except GaitError:
+                self._refilled[side] = None
+        other, length = self._refilled[side], cycle.end - cycle.start
+        if other is None:
+            return length, math.inf
+        shift = 0
+        for mine, theirs in ((lc.events.heel_strikes, other.events.heel_strikes),
+                             (lc.events.toe_offs, other.events.toe_offs)):
+            for e in mine[(mine >= cycle.start) & (mine <= cycle.end)]:
+                shift = max(shift, int(np.abs(theirs - e).min()) if theirs.size else length)
+        if shift == 0:
+            return 0, 0.0
+        near = [c for c in other.cycles if c.accepted and abs(c.start - cycle.start) <= length // 4]
+        alt = pipe.cycle_samples(other, min(near, key=lambda c: abs(c.start - cycle.start))) if near else None
+        if alt is None:
+            return shift, math.inf
         base = pipe.cycle_apd(self.pipeline, samples)
-        worst = 0.0
-        for alt in alternative_fills(flex, filled[lo:hi], win["index"][lo:hi]):
-            other = pipe.with_flexion(self.pipeline, samples, alt[:, 0], alt[:, 1], cycle.start - lo, self.rate_hz)
-            worst = max(worst, abs(pipe.cycle_apd(self.pipeline, other) - base) / max(base, 1e-300))
-        return worst
+        return shift, abs(pipe.cycle_apd(self.pipeline, alt) - base) / max(base, 1e-300)
 
     # -- scoring ------------------------------------------------------------------------------------------
     def take_job(self) -> ScoreJob | None:
@@ -389,6 +465,18 @@ class LiveSession:
             out["legs"][side] = {"cycles": st.cycles, "accepted": st.accepted, "apd": last.get("apd"),
                                  "label": last.get("label"), "window_cycles": len(st.samples)}
         return out
+
+
+def _gap_distance(lc, cycle, index: np.ndarray) -> int | None:
+    """Frames from the cycle's heel strikes and toe-off to the nearest frame next to a jump in ``index``
+    (frames lost too long to bridge); None without jumps."""
+    jump = np.flatnonzero(np.diff(index) > 1)
+    if not jump.size:
+        return None
+    edges = np.concatenate([index[jump], index[jump + 1]]).astype(np.int64)
+    events = np.concatenate([lc.events.heel_strikes, lc.events.toe_offs])
+    events = index[events[(events >= cycle.start) & (events <= min(cycle.end, index.size - 1))]].astype(np.int64)
+    return int(np.abs(events[:, None] - edges[None, :]).min()) if events.size else None
 
 
 def as_recorded(values: np.ndarray) -> np.ndarray:

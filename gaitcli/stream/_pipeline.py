@@ -18,7 +18,7 @@ from gaitcli.apd import cohort_policy_difference
 from gaitcli.cycles import cycle_parameters
 from gaitcli.dataset import InputFile, sha256_file
 from gaitcli.errors import GaitUsageError
-from gaitcli.kinematics import leg_kinematics, two_link_state
+from gaitcli.kinematics import leg_kinematics
 from gaitcli.pipeline import LegCycles, Pipeline
 from gaitcli.recording import Recording
 from gaitcli.samples import Samples, collect_samples
@@ -94,22 +94,6 @@ def cycle_samples(lc: LegCycles, cycle) -> Samples | None:
     if not phased:
         return None
     return collect_samples([replace(lc, phased=phased)])
-
-
-def with_flexion(pipeline: LivePipeline, samples: Samples, hip: np.ndarray, knee: np.ndarray, start: int,
-                 rate_hz: float) -> Samples:
-    """One cycle's samples with ``(x, u)`` recomputed from other hip and knee flexion (degrees).
-
-    ``hip`` and ``knee`` cover the cycle and at least half a derivative
-    window on either side; the cycle starts at frame ``start`` of them.
-    ``x`` and ``u`` are computed as :func:`gaitcli.kinematics.leg_kinematics`
-    computes them (the Savitzky-Golay derivative is local, so the margin
-    makes them equal to the whole window's).
-    """
-    x = two_link_state(hip, knee)
-    u = pipeline.pipeline.derivative.derivative(x, rate_hz)
-    stop = start + samples.n
-    return replace(samples, X=x[start:stop], U=u[start:stop])
 
 
 def cycle_apd(pipeline: LivePipeline, samples: Samples) -> float:
