@@ -95,7 +95,7 @@ class LiveOptions:
         and changes the cycle's own APD by more than this share (or leaves no
         such cycle), it is marked.  On the simulated sample data a toe-off in
         a flat trough jumps some 20 frames to the trough's other end, and a
-        toe-off 3 frames later doubles a cycle's APD.  ``max_turn_deg`` was
+        toe-off 3 frames earlier raised a cycle's APD by 75 %.  ``max_turn_deg`` was
         chosen on the sample data with loss seeds 0-14, this limit on seeds
         0-74 (README "gait live").
     gap_clearance_s : float, default=0.1
@@ -283,7 +283,7 @@ class LiveSession:
         rec = self.recording(win)
         horizon = win.size if final else win.size - int(round(self.options.lookahead_s * self.rate_hz))
         rows = []
-        self._refilled = {}  # per analysis: the events of the window with its lost positions refilled
+        self._refilled = {}  # per analysis and leg: the window analysed with its lost positions refilled
         for side, state in self.legs.items():
             try:
                 lc = pipe.analyse(self.pipeline, rec, side, self.options.subject)
