@@ -113,7 +113,10 @@ class ScoreClock:
         _live.pipe.score = self._score
 
 
-def in_process(model: Path, path: Path) -> dict:
+def in_process(model: Path, path: Path, paced: bool = False) -> dict:
+    """One in-process session fed every datagram of ``path``; ``paced``: each frame's datagrams handed over at
+    the stream's own rate (a frame every 1/rate s, as ``gait stream --speed 1`` sends them), without socket or
+    threads."""
     rec = read_for_stream(path)
     frames = list(frame_datagrams(rec))
     datagrams = [d for f in frames for d in f]
@@ -126,8 +129,10 @@ def in_process(model: Path, path: Path) -> dict:
     sink = open(os.devnull, "w")
     latencies, lookahead, score_ms = [], [], []
     with ScoreClock() as clock:
-        c = time.process_time()
+        c, start = time.process_time(), time.perf_counter()
         for f_index, f in enumerate(frames):
+            if paced and (delay := start + f_index / rec.meta.frame_rate_hz - time.perf_counter()) > 0:
+                time.sleep(delay)
             for d in f:
                 t0 = time.perf_counter()
                 before = clock.wall
@@ -144,24 +149,6 @@ def in_process(model: Path, path: Path) -> dict:
     return {"duration_s": duration, "datagrams": len(datagrams), "parse_cpu": parse_cpu, "total_cpu": total_cpu,
             "score_cpu": clock.cpu, "latency_s": np.array(latencies), "score_s": np.array(score_ms),
             "lookahead_s": np.array(lookahead), "cycles": sum(st.cycles for st in session.legs.values())}
-
-
-def paced_cpu(model: Path, path: Path) -> float:
-    """CPU seconds of the same in-process session when its datagrams are handed over at the stream's own
-    rate (a frame every 1/rate s, as ``gait stream --speed 1`` sends them), without socket or threads."""
-    rec = read_for_stream(path)
-    frames = list(frame_datagrams(rec))
-    session = LiveSession(load_pipeline(model), LiveOptions())
-    rate = rec.meta.frame_rate_hz
-    c, t0 = time.process_time(), time.perf_counter()
-    for i, f in enumerate(frames):
-        delay = t0 + i / rate - time.perf_counter()
-        if delay > 0:
-            time.sleep(delay)
-        for d in f:
-            session.feed(d)
-    session.finish()
-    return time.process_time() - c
 
 
 def proc_cpu(pid: int) -> float:
@@ -276,10 +263,9 @@ def sample_data(tmp: Path, seeds: range) -> None:
 
     Per leg and loss seed: when the lossy session scored the same cycles as the lossless one (starts
     within 2 frames), its final APD against the lossless one's (M1: the criterion of #21).  When it
-    marked some of them not assessable (each row says why: a frame lost at a sharp turn, events that depend
-    on the lost frames, a gap
-    too long to bridge, ...), the final APD of the cycles it scored against the lossless APD of the
-    same cycles (M2: what was scored, scored right), and M1 for information.  A leg fails when the
+    marked some of them not assessable (each row says why: a frame lost at a sharp turn, events that
+    depend on the lost frames, a gap too long to bridge, ...), the final APD of the cycles it scored
+    against the lossless APD of the same cycles (M2: what was scored, scored right), and M1 for information.  A leg fails when the
     same cycles were scored and M1 > 10 % (scored from gapped data silently), or M2 > 10 %.
     """
     data = ROOT / "gaitcli" / "sample_data"
@@ -425,7 +411,7 @@ def main() -> None:
               f"({handling / max(r['parse_cpu'], 1e-9):.1f} x the baseline; goal < 10 %)")
         print(f"  scoring (Algorithm 2 per cycle): {100 * r['score_cpu'] / d:6.2f} % of one core")
         print(f"  total:                           {100 * r['total_cpu'] / d:6.2f} % of one core")
-        paced = paced_cpu(model, fast)
+        paced = in_process(model, fast, paced=True)["total_cpu"]
         print(f"  the same, datagrams handed over at the stream's rate (no socket, no threads): {100 * paced / d:6.2f} % "
               f"of one core ({paced / r['total_cpu']:.2f} x the total above: the same work in 1/240 s pieces)")
         lat, sc, la = r["latency_s"] * 1e3, r["score_s"] * 1e3, r["lookahead_s"] * 1e3

@@ -14,8 +14,9 @@ of the two parabolas through received frames on either side (:func:`eno_fill`;
 quaternions normalised afterwards), and marks those frames as filled.
 :func:`one_sided_refill` and :func:`turn_distance` read the filled frames a
 second way, from one side, which ``gait live`` uses to find the cycles whose
-lost frames may have taken what no interpolation restores.  A longer gap is not bridged: the frames whose channel
-cannot be filled are left out, so the frame numbers jump there and
+lost frames may have taken what no interpolation restores.  A longer gap is not
+bridged: the frames whose channel cannot be filled are left out, so the frame
+numbers jump there and
 :func:`gaitcli.cycles.segment_cycles` rejects any cycle across it ("gap in frame
 numbers"): a cycle is never scored from gapped data silently.
 
@@ -105,10 +106,15 @@ def interpolate(t: int, before, left, right) -> np.ndarray:
         w = (t - t1) / (t2 - t1)
         return (1.0 - w) * v1 + w * v2
     t0, v0 = before
-    l0 = (t - t1) * (t - t2) / ((t0 - t1) * (t0 - t2))
-    l1 = (t - t0) * (t - t2) / ((t1 - t0) * (t1 - t2))
-    l2 = (t - t0) * (t - t1) / ((t2 - t0) * (t2 - t1))
+    l0, l1, l2 = _lagrange3(t, t0, t1, t2)
     return l0 * v0 + l1 * v1 + l2 * v2
+
+
+def _lagrange3(t, t0, t1, t2):
+    """The Lagrange weights of three nodes ``t0, t1, t2`` at ``t`` (scalars or arrays that broadcast)."""
+    return ((t - t1) * (t - t2) / ((t0 - t1) * (t0 - t2)),
+            (t - t0) * (t - t2) / ((t1 - t0) * (t1 - t2)),
+            (t - t0) * (t - t1) / ((t2 - t0) * (t2 - t1)))
 
 
 def _curvature(a, b, c) -> np.ndarray:
@@ -141,10 +147,7 @@ def eno_fill(t, before, left, right, after) -> np.ndarray:
 
 def _quadratic_at(t: np.ndarray, ts: np.ndarray, vs: np.ndarray) -> np.ndarray:
     """Row by row, the parabola through ``(ts[i, j], vs[i, j])``, j = 0..2, at ``t[i]``: shape (m, c)."""
-    d = t[:, None] - ts  # (m, 3)
-    w = np.stack([d[:, 1] * d[:, 2] / ((ts[:, 0] - ts[:, 1]) * (ts[:, 0] - ts[:, 2])),
-                  d[:, 0] * d[:, 2] / ((ts[:, 1] - ts[:, 0]) * (ts[:, 1] - ts[:, 2])),
-                  d[:, 0] * d[:, 1] / ((ts[:, 2] - ts[:, 0]) * (ts[:, 2] - ts[:, 1]))], axis=1)
+    w = np.stack(_lagrange3(t, ts[:, 0], ts[:, 1], ts[:, 2]), axis=1)  # (m, 3)
     return np.einsum("mj,mjc->mc", w, vs)
 
 
