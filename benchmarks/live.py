@@ -7,17 +7,24 @@ same run (3 subjects x 2 cadences x 8 cycles, ``--events zeni --phases contacts 
    datagrams (types 02, 20, 25) and fed to a :class:`gaitcli.stream.LiveSession`.  Process CPU
    time is split into stream handling (parse, reassemble, reorder, gap filling, the history
    window's events, cycles and phases every 0.2 s) and scoring (Algorithm 2 after each cycle),
-   and divided by the stream's duration: the share of one core a live session needs.  The
+   and divided by the stream's duration: the share of one core a live session needs (scored with
+   ``--window`` cycles per leg, by default ``gait live``'s 10, so the 30-cycle trial shows the
+   steady state).  The
    baseline, measured in the same run, is parsing alone (``parse_datagram`` of every datagram).
    The same session is then fed again with each frame's datagrams handed over at the stream's rate
    (sleeping between frames, no socket or threads): the CPU of the same work done in 1/240 s
    pieces, which is what the real-time process of part 3 does besides reading the socket.
-2. **Latency.**  For each cycle row: from the moment the datagram that completed it is handed to
-   the session to the JSON line written (in process, so the time a datagram spends on the
-   loopback interface, a few microseconds, is not included).  The look-ahead (stream time from
-   the cycle's closing heel strike to the frame that completes it) is printed beside it.
-3. **Real time over UDP.**  ``gait stream --speed 1`` to ``gait live`` on loopback at 240 Hz; the
-   CPU of the ``gait live`` process while the stream runs, from ``/proc`` (Linux).
+2. **Latency, in process.**  For each cycle row: from the moment the datagram that completed it is
+   handed to the session to the JSON line written, scoring inline.  The look-ahead (stream time
+   from the cycle's closing heel strike to the frame that completes it) is printed beside it.
+3. **Real time over UDP.**  A ``gait live`` process fed the 240 Hz trial over loopback in real time
+   by :func:`gaitcli.stream.send` (what ``gait stream --speed 1`` runs; here in the benchmark's
+   process, which knows when it sent each frame).  The CPU of the process per thread while the
+   stream runs, from ``/proc`` (Linux), against a baseline measured the same way in the same run:
+   a process running the receive loop of ``gait live`` that throws every datagram away.  Latency
+   end to end: for each cycle row, from sending the frame that completes it (which frame, from
+   part 1's session) to the benchmark reading its JSON line from the process's stdout (loopback,
+   the receive loop's 10 ms batches, handling, the scoring thread, the pipe).
 4. **Loss** (``--loss-seeds N``): the 120 Hz trial with 30 % of datagrams dropped and 5 % reordered,
    final APD per leg against the lossless stream's, the frames whose joint angles were lost, and of
    those how many got their hip and knee flexion from the pose and how many were interpolated.
@@ -30,12 +37,9 @@ same run (3 subjects x 2 cadences x 8 cycles, ``--events zeni --phases contacts 
    (0-74, looked at while choosing ``LiveOptions.max_turn_deg``, ``max_event_effect``,
    ``gap_clearance_s`` and ``max_angles_gap_s``) and the held-out seeds (75+) reported apart.
 
-Run: ``python benchmarks/live.py [--cycles 20] [--loss-seeds 3] [--sample-seeds 3]`` (about 1-2 minutes on 2 cores);
+Run: ``python benchmarks/live.py [--cycles 30] [--loss-seeds 3] [--udp-runs 2] [--window 10] [--sample-seeds 3]`` (about 5 minutes on 2 cores);
 ``python benchmarks/live.py --only-sample-data --sample-seeds 95`` runs part 5 alone (about 25 minutes).
-``--identifiability-kmeans N`` measures a proposed change to :mod:`gaitcli.identifiability` (not
-made there): its RBF regression's k-means centres fitted on at most N evenly strided states
-(monkeypatched in this process only, so it changes parts 1, 2 and 4, not the UDP run).
-Goals: stream handling under 10 % of one core at 240 Hz; latency under 50 ms.
+Goals (#21): the real-time process under 10 % of one core at 240 Hz; latency under 50 ms.
 """
 
 from __future__ import annotations
@@ -46,7 +50,9 @@ import os
 import subprocess
 import sys
 import tempfile
+import threading
 import time
+from collections import deque
 from pathlib import Path
 
 import numpy as np
@@ -113,7 +119,7 @@ class ScoreClock:
         _live.pipe.score = self._score
 
 
-def in_process(model: Path, path: Path, paced: bool = False) -> dict:
+def in_process(model: Path, path: Path, paced: bool = False, window: int = 10) -> dict:
     """One in-process session fed every datagram of ``path``; ``paced``: each frame's datagrams handed over at
     the stream's own rate (a frame every 1/rate s, as ``gait stream --speed 1`` sends them), without socket or
     threads."""
@@ -125,9 +131,9 @@ def in_process(model: Path, path: Path, paced: bool = False) -> dict:
     for d in datagrams:
         parse_datagram(d)
     parse_cpu = time.process_time() - c
-    session = LiveSession(load_pipeline(model), LiveOptions())
+    session = LiveSession(load_pipeline(model), LiveOptions(window=window))
     sink = open(os.devnull, "w")
-    latencies, lookahead, score_ms = [], [], []
+    latencies, lookahead, score_ms, completing = [], [], [], {}
     with ScoreClock() as clock:
         c, start = time.process_time(), time.perf_counter()
         for f_index, f in enumerate(frames):
@@ -144,35 +150,90 @@ def in_process(model: Path, path: Path, paced: bool = False) -> dict:
                     latencies.append(time.perf_counter() - t0)
                     score_ms.append(clock.wall - before)
                     lookahead += [f_index / rec.meta.frame_rate_hz - r["end_s"] for r in rows]
+                    completing.update({(r["side"], r["cycle"]): f_index for r in rows})
         session.finish()
         total_cpu = time.process_time() - c
     return {"duration_s": duration, "datagrams": len(datagrams), "parse_cpu": parse_cpu, "total_cpu": total_cpu,
             "score_cpu": clock.cpu, "latency_s": np.array(latencies), "score_s": np.array(score_ms),
-            "lookahead_s": np.array(lookahead), "cycles": sum(st.cycles for st in session.legs.values())}
+            "lookahead_s": np.array(lookahead), "cycles": sum(st.cycles for st in session.legs.values()),
+            "completing": completing}
 
 
-def proc_cpu(pid: int) -> float:
-    with open(f"/proc/{pid}/stat") as fh:
-        fields = fh.read().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+def thread_cpu(pid: int) -> dict[int, float]:
+    """CPU seconds of each thread of process ``pid`` (Linux ``/proc``)."""
+    out = {}
+    for tid in os.listdir(f"/proc/{pid}/task"):
+        try:
+            with open(f"/proc/{pid}/task/{tid}/stat") as fh:
+                fields = fh.read().rsplit(")", 1)[1].split()
+        except FileNotFoundError:  # the thread ended
+            continue
+        out[int(tid)] = (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    return out
 
 
-def over_udp(model: Path, path: Path, port: int) -> dict:
+def receive_only(port: int) -> None:
+    """The baseline of part 3 (``--receive-only PORT``): ``gait live``'s receive loop (wait, read everything
+    waiting, gather for ``BATCH_S``) with every datagram thrown away; ends 1 s after the last datagram."""
+    import select
+
+    from gaitcli.stream._receive import BATCH_S, _drain, open_socket
+
+    with open_socket("127.0.0.1", port) as sock:
+        print("listening", file=sys.stderr, flush=True)
+        got, latest = deque(), None
+        while latest is None or time.perf_counter() - latest < 1.0:
+            if select.select([sock], [], [], 0.05)[0]:
+                latest = time.perf_counter()
+                _drain(sock, got, 1 << 30)
+                got.clear()
+                time.sleep(BATCH_S)
+
+
+def over_udp(model: Path | None, path: Path, port: int, completing: dict | None = None, window: int = 10) -> dict:
+    """``gait live`` (or, without ``model``, the receive-only baseline) in a process of its own, fed ``path`` in
+    real time over loopback by :func:`gaitcli.stream.send` (what ``gait stream --speed 1`` runs).  Its CPU per
+    thread while the stream runs, and per cycle row the time from sending the frame that completes it
+    (``completing``: (side, cycle) -> frame index, from an in-process session) to reading its JSON line."""
+    from gaitcli.stream import send
+
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    live = subprocess.Popen([sys.executable, "-m", "gaitcli", "live", str(model), "--port", str(port), "--idle-timeout", "1"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    cmd = ([sys.executable, "-m", "gaitcli", "live", str(model), "--port", str(port), "--idle-timeout", "1",
+            "--window", str(window)] if model
+           else [sys.executable, __file__, "--receive-only", str(port)])
+    live = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=ROOT)
     live.stderr.readline()  # listening
-    cpu0, t0 = proc_cpu(live.pid), time.perf_counter()
-    sent = subprocess.run([sys.executable, "-m", "gaitcli", "stream", str(path), "--to", f"127.0.0.1:{port}"],
-                          capture_output=True, text=True, env=env)
-    cpu1, t1 = proc_cpu(live.pid), time.perf_counter()
-    out, _ = live.communicate(timeout=600)
-    lag = time.perf_counter() - t1 - 1.0  # minus the idle timeout
-    rows = [json.loads(x) for x in out.splitlines()]
-    cycles = [r for r in rows if r["type"] == "cycle"]
-    return {"cpu_s": cpu1 - cpu0, "wall_s": t1 - t0, "sent": sent.stderr.strip(), "summary": rows[-1],
-            "rows": len(cycles), "scored": sum(bool(r["assessable"]) for r in cycles),
-            "coalesced": sum("scored together" in r["note"] for r in cycles), "lag_s": lag}
+    lines: list[tuple[float, str]] = []
+    reader = threading.Thread(target=lambda: lines.extend((time.perf_counter(), x) for x in live.stdout), daemon=True)
+    reader.start()
+    rec = read_for_stream(path)
+    frames = list(frame_datagrams(rec))
+    sent = np.zeros(len(frames))
+
+    def timed():  # send() asks for frame i right after sending frame i - 1
+        for i, f in enumerate(frames):
+            if i:
+                sent[i - 1] = time.perf_counter()
+            yield f
+
+    cpu0, t0 = thread_cpu(live.pid), time.perf_counter()
+    result = send(timed(), ("127.0.0.1", port), rate_hz=rec.meta.frame_rate_hz)
+    sent[-1] = t1 = time.perf_counter()
+    cpu1 = thread_cpu(live.pid)
+    live.wait(timeout=600)
+    reader.join()
+    wall = t1 - t0
+    main = cpu1.get(live.pid, 0.0) - cpu0.get(live.pid, 0.0)
+    total = sum(cpu1.values()) - sum(cpu0.get(t, 0.0) for t in cpu1)
+    out = {"cpu_s": total, "main_cpu_s": main, "wall_s": wall, "datagrams": result.datagrams}
+    if model is None:
+        return out
+    rows = [(t, json.loads(x)) for t, x in lines]
+    cycles = [(t, r) for t, r in rows if r["type"] == "cycle"]
+    latency = [t - sent[completing[(r["side"], r["cycle"])]] for t, r in cycles if (r["side"], r["cycle"]) in completing]
+    return {**out, "summary": rows[-1][1], "rows": len(cycles), "scored": sum(bool(r["assessable"]) for _, r in cycles),
+            "coalesced": sum("scored together" in r["note"] for _, r in cycles), "latency_s": np.array(latency),
+            "matched": len(latency), "lag_s": max(t for t, _ in cycles) - t1}
 
 
 def lossy(model: Path, path: Path, seeds: int) -> list[dict]:
@@ -373,26 +434,25 @@ def sample_data(tmp: Path, seeds: range) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--cycles", type=int, default=20, help="gait cycles of the 240 Hz trial")
+    parser.add_argument("--cycles", type=int, default=30, help="gait cycles of the 240 Hz trial")
     parser.add_argument("--loss-seeds", type=int, default=3, help="lossy runs (0 skips part 4)")
-    parser.add_argument("--port", type=int, default=9799)
+    parser.add_argument("--port", type=int, default=9799, help="first of the loopback ports part 3 uses (2 per run)")
+    parser.add_argument("--udp-runs", type=int, default=2, help="part 3: real-time runs (the machine's noise)")
+    parser.add_argument("--window", type=int, default=10, help="parts 1-3: cycles per leg in each score (gait live's "
+                        "--window; its default)")
     parser.add_argument("--sample-seeds", type=int, default=-1,
                         help="part 5: lossy runs per sample recording, seeds 0..N-1 (0-74 dev, 75+ held out; "
                              "-1 skips part 5, 0 runs only the lossless one)")
     parser.add_argument("--sample-first-seed", type=int, default=0, help="part 5: first loss seed")
     parser.add_argument("--only-sample-data", action="store_true", help="run part 5 alone")
-    parser.add_argument("--identifiability-kmeans", type=int, default=0, metavar="N",
-                        help="proposal: identifiability's k-means on at most N states (0: as in gaitcli)")
+    parser.add_argument("--receive-only", type=int, metavar="PORT", help=argparse.SUPPRESS)  # part 3's baseline
     args = parser.parse_args()
-    if args.identifiability_kmeans > 0:
-        from gaitcli import identifiability
-
-        fit, cap = identifiability.fit_basis, args.identifiability_kmeans
-        identifiability.fit_basis = lambda X, m, seed: fit(X[:: max(1, -(-len(X) // cap))], m, seed=seed)
+    if args.receive_only:
+        receive_only(args.receive_only)
+        return
     with tempfile.TemporaryDirectory() as tmp_s:
         tmp = Path(tmp_s)
-        extra = f" --identifiability-kmeans {args.identifiability_kmeans}" if args.identifiability_kmeans else ""
-        extra += f" --sample-seeds {args.sample_seeds}" if args.sample_seeds >= 0 else ""
+        extra = f" --sample-seeds {args.sample_seeds}" if args.sample_seeds >= 0 else ""
         extra += f" --sample-first-seed {args.sample_first_seed}" if args.sample_first_seed else ""
         if args.only_sample_data:
             print(f"command: python benchmarks/live.py --only-sample-data{extra}")
@@ -401,32 +461,50 @@ def main() -> None:
         print("training the tiny reference ...", file=sys.stderr)
         model = train(tmp)
         fast = trial(tmp, 240.0, args.cycles)
-        r = in_process(model, fast)
+        r = in_process(model, fast, window=args.window)
         d = r["duration_s"]
         handling = r["total_cpu"] - r["score_cpu"]
-        print(f"command: python benchmarks/live.py --cycles {args.cycles} --loss-seeds {args.loss_seeds}{extra}")
+        print(f"command: python benchmarks/live.py --cycles {args.cycles} --loss-seeds {args.loss_seeds} "
+              f"--udp-runs {args.udp_runs} --window {args.window}{extra}")
         print(f"240 Hz full body: {d:.1f} s of walking, {r['datagrams']} datagrams, {r['cycles']} cycles")
         print(f"  baseline, parsing only:         {100 * r['parse_cpu'] / d:6.2f} % of one core")
         print(f"  stream handling (no scoring):   {100 * handling / d:6.2f} % of one core  "
-              f"({handling / max(r['parse_cpu'], 1e-9):.1f} x the baseline; goal < 10 %)")
+              f"({handling / max(r['parse_cpu'], 1e-9):.1f} x the baseline)")
         print(f"  scoring (Algorithm 2 per cycle): {100 * r['score_cpu'] / d:6.2f} % of one core")
         print(f"  total:                           {100 * r['total_cpu'] / d:6.2f} % of one core")
-        paced = in_process(model, fast, paced=True)["total_cpu"]
+        paced = in_process(model, fast, paced=True, window=args.window)["total_cpu"]
         print(f"  the same, datagrams handed over at the stream's rate (no socket, no threads): {100 * paced / d:6.2f} % "
               f"of one core ({paced / r['total_cpu']:.2f} x the total above: the same work in 1/240 s pieces)")
         lat, sc, la = r["latency_s"] * 1e3, r["score_s"] * 1e3, r["lookahead_s"] * 1e3
-        print(f"latency, datagram completing a cycle -> its JSON line: median {np.median(lat):.1f} ms, "
-              f"max {lat.max():.1f} ms (goal < 50 ms); of which scoring median {np.median(sc):.1f} ms; "
+        print(f"latency in process, datagram completing a cycle -> its JSON line: median {np.median(lat):.1f} ms, "
+              f"max {lat.max():.1f} ms; of which scoring median {np.median(sc):.1f} ms; "
               f"without scoring median {np.median(lat - sc):.1f} ms, max {(lat - sc).max():.1f} ms")
         print(f"look-ahead, closing heel strike -> completing frame (stream time): median {np.median(la):.0f} ms, "
               f"max {la.max():.0f} ms")
-        u = over_udp(model, fast, args.port)
-        s = u["summary"]["stream"]
-        print(f"real time over UDP (gait stream --speed 1 -> gait live): {u['sent']}")
-        print(f"  gait live process CPU while streaming: {100 * u['cpu_s'] / u['wall_s']:.1f} % of one core over "
-              f"{u['wall_s']:.1f} s; frames {s['frames']}, lost {s['lost_frames']}, late {s['late']}")
-        print(f"  {u['rows']} cycle rows: {u['scored']} with a score, {u['coalesced']} scored together with a later "
-              f"cycle (scoring busy); the last row came {u['lag_s']:.1f} s after the stream ended")
+        print(f"real time over UDP (gaitcli.stream.send at 240 Hz, as gait stream --speed 1, -> a process on loopback; "
+              f"{r['datagrams']} datagrams in {d:.1f} s), {args.udp_runs} runs, each with its baseline:")
+        pooled, cpus = [], []
+        for run in range(args.udp_runs):
+            base = over_udp(None, fast, args.port + 2 * run)
+            u = over_udp(model, fast, args.port + 2 * run + 1, r["completing"], args.window)
+            s = u["summary"]["stream"]
+            base_pct, pct = 100 * base["cpu_s"] / base["wall_s"], 100 * u["cpu_s"] / u["wall_s"]
+            ul = u["latency_s"] * 1e3
+            pooled.append(ul)
+            cpus.append(pct)
+            print(f"  run {run + 1}: baseline (gait live's receive loop alone, datagrams thrown away) {base_pct:.2f} %; "
+                  f"gait live {pct:.2f} % of one core ({pct / base_pct:.1f} x the baseline): main thread (receive, "
+                  f"handling) {100 * u['main_cpu_s'] / u['wall_s']:.2f} %, scoring thread "
+                  f"{100 * (u['cpu_s'] - u['main_cpu_s']) / u['wall_s']:.2f} %; frames {s['frames']}, lost "
+                  f"{s['lost_frames']}; latency (frame completing a cycle sent -> its JSON line read, {u['matched']} "
+                  f"rows) median {np.median(ul):.1f} ms, 90th percentile {np.percentile(ul, 90):.1f} ms, max "
+                  f"{ul.max():.1f} ms; {u['scored']} of {u['rows']} rows scored, {u['coalesced']} scored together, "
+                  f"the last {u['lag_s']:.2f} s after the stream ended")
+        pooled = np.concatenate(pooled)
+        print(f"  gait live CPU {min(cpus):.2f}-{max(cpus):.2f} % of one core (goal < 10 %); latency over all runs: "
+              f"median {np.median(pooled):.1f} ms, 90th percentile {np.percentile(pooled, 90):.1f} ms, max "
+              f"{pooled.max():.1f} ms, {np.count_nonzero(pooled >= 50)} of {pooled.size} rows at 50 ms or more "
+              f"(goal < 50 ms)")
         if args.loss_seeds:
             slow = trial(tmp, 120.0, 10)
             print("30 % loss + 5 % reorder at 120 Hz (final APD per leg, lossless -> lossy):")

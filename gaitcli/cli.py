@@ -1011,14 +1011,14 @@ def live(
     bind: Annotated[str, typer.Option("--bind", help="Local address to listen on (only this one).")] = "127.0.0.1",
     avatar: Annotated[int, typer.Option("--avatar", callback=in_range(0, 255), help="Character ID to follow; other avatars are ignored.")] = 0,
     record: Annotated[Optional[Path], typer.Option("--record", help="Write the received frames as MVNX (readable by gait score).")] = None,
-    window: Annotated[int, typer.Option("--window", callback=in_range(0, 100000), help="Cycles per leg in each score (0 = all so far).")] = 0,
+    window: Annotated[int, typer.Option("--window", callback=in_range(0, 100000), help="Cycles per leg in each score (0 = all so far: each score then takes longer as the session goes on).")] = 10,
     subject: Annotated[str, typer.Option("--subject", help="Subject name in the rows and the record.")] = "live",
     rate: Annotated[Optional[float], typer.Option("--rate", callback=in_range(0, 10000, unit="Hz", open_lo=True), help="Stream rate in Hz (default: from the time codes).")] = None,
     duration: Annotated[Optional[float], typer.Option("--duration", callback=in_range(0, 86400, unit="s", open_lo=True), help="End after this many seconds.")] = None,
     idle_timeout: Annotated[Optional[float], typer.Option("--idle-timeout", callback=in_range(0, 86400, unit="s", open_lo=True), help="End after this many seconds without datagrams (counted from the first one).")] = None,
     seed: Annotated[int, typer.Option("--seed", callback=in_range(0, MAX_SEED), help="Seed of the bootstrap and the identifiability measure.")] = 0,
     max_interpolated: Annotated[float, typer.Option("--max-interpolated", callback=in_range(0, 1), help="A cycle with a larger share of frames whose joint angles were interpolated over lost datagrams is not assessable.")] = 0.5,
-    every_cycle: Annotated[bool, typer.Option("--every-cycle", help="Score every cycle before reading on (deterministic rows; falls behind when scoring is slower than walking).")] = False,
+    every_cycle: Annotated[bool, typer.Option("--every-cycle", help="Score each cycle with its own window before feeding on (deterministic rows; the datagrams wait meanwhile, so it falls behind when scoring is slower than walking).")] = False,
 ) -> None:
     """Score a walking session live from the Xsens MVN network stream: APD per leg after every gait cycle.
 
@@ -1040,9 +1040,9 @@ def live(
         sys.stdout.flush()
 
     summary, interrupted = run_live(model_path, LiveOptions(avatar=avatar, window=window, rate_hz=rate, subject=subject,
-                                                            seed=seed, defer_scoring=not every_cycle,
-                                                            max_filled=max_interpolated), bind=bind, port=port, record=record,
-                                    duration_s=duration, idle_timeout_s=idle_timeout, console=err, write_line=line,
+                                                            seed=seed, max_filled=max_interpolated), bind=bind,
+                                    port=port, record=record, duration_s=duration, idle_timeout_s=idle_timeout,
+                                    console=err, every_cycle=every_cycle, write_line=line,
                                     on_ready=lambda note: err.print(f"gait: {note}", markup=False))
     s = summary["stream"]
     legs = "; ".join(f"{side} {v['accepted']}/{v['cycles']} cycles, APD {v['apd']:.3g} ({v['label']})"

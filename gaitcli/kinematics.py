@@ -20,6 +20,7 @@ decomposition, third component) and Plug-in Gait ``*HipAngles``/``*KneeAngles``
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -97,11 +98,14 @@ def savgol_weights(window: int, order: int, deriv: int = 0, positions=None) -> n
     return derived[rows] @ pinv
 
 
+@lru_cache(maxsize=64)
 def _savgol_operators(window: int, order: int, deriv: int) -> tuple[np.ndarray, np.ndarray]:
     """``(P, pinv(V))`` of :func:`savgol_weights`, shapes (window, order + 1) and (order + 1, window).
 
     Computed on ``s = t / h`` in [-1, 1] (well conditioned) with
     ``pinv(V) = R^-1 Q^T`` from a QR factorisation; ``d/dt = d/ds / h``.
+    Cached (a live session differentiates its history window five times a
+    second); the arrays are read-only.
     """
     if window % 2 != 1 or not 0 <= order < window or deriv < 0:
         raise ValueError(f"Savitzky-Golay window {window}, order {order}, deriv {deriv}; "
@@ -113,7 +117,10 @@ def _savgol_operators(window: int, order: int, deriv: int) -> tuple[np.ndarray, 
     falling = np.array([np.prod(np.arange(m - deriv + 1, m + 1, dtype=float)) for m in powers])
     derived = np.where(powers >= deriv, falling * s ** np.maximum(powers - deriv, 0), 0.0) / float(h) ** deriv
     q, r = np.linalg.qr(s**powers)  # V = QR, full column rank
-    return derived, np.linalg.solve(r, q.T)
+    pinv = np.linalg.solve(r, q.T)
+    derived.setflags(write=False)
+    pinv.setflags(write=False)
+    return derived, pinv
 
 
 def savgol(q: np.ndarray, window: int, order: int, *, deriv: int = 0, rate_hz: float = 1.0) -> np.ndarray:

@@ -17,7 +17,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.special import logsumexp
 
 __all__ = [
     "RBFBasis",
@@ -59,8 +58,11 @@ def sq_distances(X: np.ndarray, C: np.ndarray) -> np.ndarray:
     if X.shape[1] != C.shape[1]:
         raise ValueError(f"dimension mismatch: states have d={X.shape[1]}, centres d={C.shape[1]}")
     D = np.zeros((X.shape[0], C.shape[0]))
+    term = np.empty_like(D)  # in place: the same values as D += (x_k - c_k) ** 2, without temporaries
     for k in range(X.shape[1]):
-        D += (X[:, k, None] - C[None, :, k]) ** 2
+        np.subtract.outer(X[:, k], C[:, k], out=term)
+        term *= term
+        D += term
     return D
 
 
@@ -185,9 +187,12 @@ class RBFBasis:
     def __call__(self, X: np.ndarray) -> np.ndarray:
         """Features ``beta(x_n)`` for each state.
 
-        ``beta_m = exp(l_m - logsumexp(l))`` with
-        ``l_m = -(|x - c_m|^2 - min_j |x - c_j|^2) / (2 sigma^2)``, which equals ``K(x - c_m) / sum_j K(x - c_j)`` but never underflows to
-        0/0: far from all centres the nearest centre's feature tends to 1.
+        ``beta_m = exp(l_m) / sum_j exp(l_j)`` with
+        ``l_m = -(|x - c_m|^2 - min_j |x - c_j|^2) / (2 sigma^2)``, which equals
+        ``K(x - c_m) / sum_j K(x - c_j)`` but never underflows to 0/0: the
+        nearest centre has ``l = 0``, so every denominator lies in ``[1, M]``
+        (the shift is what ``logsumexp`` would do), and far from all centres
+        the nearest centre's feature tends to 1.
 
         Parameters
         ----------
@@ -198,11 +203,14 @@ class RBFBasis:
         ndarray, shape (N, M)
             Non-negative rows summing to 1.
         """
-        D = sq_distances(X, self.centres)
+        K = sq_distances(X, self.centres)
         # Shift by the row minimum before scaling (exact subtraction of close
         # numbers), so the log-kernels keep full relative precision far away.
-        logK = -(D - D.min(axis=1, keepdims=True)) / (2.0 * self.sigma2)
-        return np.exp(logK - logsumexp(logK, axis=1, keepdims=True))
+        K -= K.min(axis=1, keepdims=True)
+        K /= -2.0 * self.sigma2  # l_m, in place
+        np.exp(K, out=K)
+        K /= K.sum(axis=1, keepdims=True)
+        return K
 
 
 def fit_basis(X: np.ndarray, n_centres: int, *, seed: int) -> RBFBasis:

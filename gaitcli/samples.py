@@ -236,13 +236,14 @@ def smooth_runs(D: np.ndarray, cycles: np.ndarray, window: int) -> np.ndarray:
     """
     if window <= 1 or D.shape[0] == 0:
         return D
-    out = np.empty_like(D)
+    n = D.shape[0]
     before, after = (int(window) - 1) // 2, int(window) // 2
     cuts = np.flatnonzero(np.diff(cycles) != 0) + 1
-    for lo, hi in zip(np.r_[0, cuts], np.r_[cuts, D.shape[0]]):
-        n = hi - lo
-        i = np.arange(n)
-        start, stop = np.maximum(i - before, 0), np.minimum(i + after + 1, n)
-        cs = np.concatenate([np.zeros((1, D.shape[1])), np.cumsum(D[lo:hi], axis=0)])
-        out[lo:hi] = (cs[stop] - cs[start]) / (stop - start)[:, None]
-    return out
+    first, last = np.r_[0, cuts], np.r_[cuts, n]  # each run's [first, last)
+    run = np.repeat(np.arange(first.size), last - first)
+    i = np.arange(n)
+    start, stop = np.maximum(i - before, first[run]), np.minimum(i + after + 1, last[run])
+    # running sums of D less its mean: they stay small, so their differences keep D's precision
+    mean = D.mean(axis=0)
+    cs = np.concatenate([np.zeros((1,) + D.shape[1:]), np.cumsum(D - mean, axis=0)])
+    return mean + (cs[stop] - cs[start]) / (stop - start).reshape((-1,) + (1,) * (D.ndim - 1))

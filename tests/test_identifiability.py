@@ -87,9 +87,25 @@ def test_smooth_runs_is_a_moving_average_within_each_cycle():
     cycles = np.array([0, 0, 0, 1, 1])
     out = smooth_runs(D, cycles, 3)
     # shrinking window at the ends of a run, never across cycles
-    np.testing.assert_allclose(out[:, 0], [1.5, 2.0, 2.5, 15.0, 15.0])
-    np.testing.assert_allclose(out[:, 1], [0.0, 0.0, 0.0, 1.0, 1.0])
+    np.testing.assert_allclose(out[:, 0], [1.5, 2.0, 2.5, 15.0, 15.0], rtol=1e-14)
+    np.testing.assert_allclose(out[:, 1], [0.0, 0.0, 0.0, 1.0, 1.0], rtol=1e-14, atol=1e-15)
     np.testing.assert_array_equal(smooth_runs(D, cycles, 1), D)
+
+
+def test_smooth_runs_matches_a_brute_force_average_on_many_runs():
+    from gaitcli.samples import smooth_runs
+
+    rng = np.random.default_rng(3)
+    cycles = np.repeat(rng.permutation(60), rng.integers(1, 40, 60))  # runs of 1-39 samples, ids unordered
+    D = rng.normal(100.0, 1.0, (cycles.size, 2))  # far from 0: the running sums must not lose precision
+    cuts = np.r_[0, np.flatnonzero(np.diff(cycles) != 0) + 1, cycles.size]
+    for window in (2, 3, 8, 25):
+        before, after = (window - 1) // 2, window // 2
+        expected = np.empty_like(D)
+        for lo, hi in zip(cuts[:-1], cuts[1:]):
+            for i in range(lo, hi):
+                expected[i] = D[max(lo, i - before):min(hi, i + after + 1)].mean(axis=0)
+        np.testing.assert_allclose(smooth_runs(D, cycles, window), expected, rtol=1e-14, atol=0)
 
 
 def test_smoothing_removes_the_noise_floor_of_the_projected_difference():

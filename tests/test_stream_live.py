@@ -24,6 +24,7 @@ from gaitcli.cli import app
 from gaitcli.dataset import InputFile
 from gaitcli.events import ZeniEvents
 from gaitcli.io.mvnx_writer import JOINTS, SEGMENTS
+from gaitcli.modelfile import jsonable
 from gaitcli.pipeline import Pipeline
 from gaitcli.samples import collect_samples
 from gaitcli.stream import LiveOptions, LiveSession, frame_datagrams, impair, load_pipeline, parse_datagram, read_for_stream
@@ -78,6 +79,26 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def stream_to_live(model: Path, path: Path, *live_args: str) -> list[dict]:
+    """``gait stream --speed 8`` of ``path`` to a ``gait live MODEL --subject S4 LIVE_ARGS`` process; its rows."""
+    port = free_port()
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    live = subprocess.Popen(
+        [sys.executable, "-m", "gaitcli", "live", str(model), "--port", str(port), "--idle-timeout", "2",
+         "--subject", "S4", *live_args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        line = live.stderr.readline()
+        assert "listening on 127.0.0.1" in line, line
+        sender = subprocess.run([sys.executable, "-m", "gaitcli", "stream", str(path), "--to", f"127.0.0.1:{port}",
+                                 "--speed", "8"], capture_output=True, text=True, env=env, timeout=60)
+        assert sender.returncode == 0, sender.stderr
+        out, err = live.communicate(timeout=120)
+    finally:
+        live.kill()
+    assert live.returncode == 0, err
+    return [json.loads(x) for x in out.splitlines()]
+
+
 def score_rows(model: Path, path: Path) -> dict:
     out = cli("score", str(model), str(path), "--format", "json", "--jobs", "1")
     return {r["side"]: r for r in map(json.loads, out.splitlines())}
@@ -104,24 +125,8 @@ def test_replay_carries_the_mvnx_joint_angles_and_pose(trial):
 @pytest.mark.slow
 def test_loopback_live_equals_score_of_the_record_and_samples_of_the_file(setup, tmp_path):
     root, model, path = setup
-    port = free_port()
     record = tmp_path / "session" / "S4.mvnx"
-    env = dict(os.environ, PYTHONPATH=str(REPO))
-    live = subprocess.Popen(
-        [sys.executable, "-m", "gaitcli", "live", str(model), "--port", str(port), "--record", str(record),
-         "--idle-timeout", "2", "--subject", "S4"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-    try:
-        line = live.stderr.readline()
-        assert "listening on 127.0.0.1" in line, line
-        sender = subprocess.run([sys.executable, "-m", "gaitcli", "stream", str(path), "--to", f"127.0.0.1:{port}",
-                                 "--speed", "8"], capture_output=True, text=True, env=env, timeout=60)
-        assert sender.returncode == 0, sender.stderr
-        out, err = live.communicate(timeout=120)
-    finally:
-        live.kill()
-    assert live.returncode == 0, err
-    rows = [json.loads(x) for x in out.splitlines()]
+    rows = stream_to_live(model, path, "--record", str(record), "--window", "0")
     summary = rows[-1]
     assert summary["type"] == "summary" and summary["stream"]["lost_frames"] == 0
     n = read_for_stream(path).n_frames
@@ -281,6 +286,69 @@ def test_deferred_scoring_coalesces_cycles_and_ends_with_the_same_score(setup):
         assert [r["start_s"] for r in mine] == [r["start_s"] for r in theirs]
         assert all(r["apd"] is None and "scored together with cycle" in r["note"] for r in mine[:-1])
         assert mine[-1]["apd"] == theirs[-1]["apd"] and mine[-1]["label"] == theirs[-1]["label"]
+
+
+def test_single_jobs_score_each_cycle_with_its_own_window(setup):
+    """``take_job(single=True)`` (``gait live --every-cycle``): every row as the inline session scores it."""
+    _, model, path = setup
+    pipeline = load_pipeline(model)
+    datagrams = [d for f in frame_datagrams(read_for_stream(path)) for d in f]
+    inline = LiveSession(pipeline, LiveOptions())
+    ref = [r for d in datagrams for r in inline.feed(d)] + inline.finish()
+    deferred = LiveSession(pipeline, LiveOptions(defer_scoring=True))
+
+    def scored():
+        out = []
+        while (job := deferred.take_job(single=True)) is not None:
+            assert len(job.rows) == 1 and not deferred.take_job(single=True)  # that leg is busy, the other waits
+            out += deferred.finish_job(job, deferred.run_job(job))
+        return out
+
+    rows = []
+    for d in datagrams:
+        assert deferred.feed(d) == []
+        rows += scored()
+    assert deferred.finish() == []
+    rows += scored()
+    assert len(ref) > 10 and sum(r["assessable"] for r in ref) > 4
+    assert rows == ref
+
+
+@pytest.mark.slow
+def test_analyses_wait_until_a_cycle_can_be_final_and_find_the_same_rows(setup, monkeypatch):
+    """``LiveOptions.min_stride_share``: fewer analyses, the same rows as analysing every leg every 0.2 s."""
+    _, model, path = setup
+    pipeline = load_pipeline(model)
+    datagrams = [d for f in frame_datagrams(read_for_stream(path)) for d in f]
+    calls = []
+    analyse = pipe.analyse
+    monkeypatch.setattr(pipe, "analyse", lambda *a: (calls.append(a[2]), analyse(*a))[1])
+
+    def run(share):
+        calls.clear()
+        s = LiveSession(pipeline, LiveOptions(min_stride_share=share))
+        return [r for d in datagrams for r in s.feed(d)] + s.finish(), len(calls)
+
+    every, n_every = run(0.0)
+    rows, n = run(0.8)
+    assert rows == every and len(rows) > 10
+    assert n < 0.75 * n_every, (n, n_every)
+
+
+@pytest.mark.slow
+def test_every_cycle_over_udp_gives_the_rows_of_the_inline_session(setup):
+    """``gait live --every-cycle`` at 8 x real time: the datagrams wait while a cycle is scored on the worker
+    thread; every row equals the in-process session's that scores each cycle before the next datagram."""
+    _, model, path = setup
+    rows = stream_to_live(model, path, "--every-cycle")
+    assert rows[-1]["stream"]["lost_frames"] == 0 and rows[-1]["stream"]["rejected"] == {"queue_overflow": 0}
+    inline = LiveSession(load_pipeline(model), LiveOptions(subject="S4"))
+    ref = [r for f in frame_datagrams(read_for_stream(path)) for d in f for r in inline.feed(d)] + inline.finish()
+    ref = json.loads(json.dumps(jsonable(ref)))
+    keys = ("side", "cycle", "start_s", "end_s", "accepted", "assessable", "window_cycles", "apd", "apd_ci", "label",
+            "note", "identifiable")
+    assert [[r[k] for k in keys] for r in rows[:-1]] == [[r[k] for k in keys] for r in ref]
+    assert not any("scored together" in r["note"] for r in rows[:-1])
 
 
 @pytest.mark.slow

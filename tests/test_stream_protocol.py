@@ -45,6 +45,23 @@ def test_pose_round_trip_is_exact_in_float32_and_header_fields_survive():
     assert struct.unpack(">I", d[6:10])[0] == 4242 and struct.unpack(">H", d[22:24])[0] == 23 * 32
 
 
+def test_pose_arrays_place_segments_by_id_in_any_order_and_mark_absent_ones():
+    values = pose_values()
+    full = parse_datagram(encode_items(POSE, 1, 8, np.arange(1, 24), values)[0])
+    order = np.random.default_rng(4).permutation(23)[:20]  # 20 segments, shuffled: the general path
+    part = parse_datagram(encode_items(POSE, 1, 8, order + 1, values[order])[0])
+    pos, quat = pose_arrays(full)
+    np.testing.assert_array_equal(pos, values[:, :3].astype(np.float32))
+    np.testing.assert_array_equal(quat, values[:, 3:].astype(np.float32))
+    ppos, pquat = pose_arrays(part)
+    seen = np.isin(np.arange(23), order)
+    np.testing.assert_array_equal(ppos[seen], pos[seen])
+    np.testing.assert_array_equal(pquat[seen], quat[seen])
+    assert np.isnan(ppos[~seen]).all() and np.isnan(pquat[~seen]).all() and (~seen).sum() == 3
+    pos[0, 0] = 99.0  # the arrays are the frame's own, not views of the datagram's values
+    assert full.values[0, 0] != 99.0
+
+
 def test_split_sample_is_reassembled_in_any_order():
     values = pose_values()
     parts = encode_items(POSE, 10, 0, np.arange(1, 24), values, max_payload=5 * 32)

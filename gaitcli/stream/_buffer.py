@@ -43,23 +43,21 @@ from gaitcli.recording import LEG_SEGMENTS
 from gaitcli.stream._frames import FLEXION_JOINTS, leg_flexion_from_pose
 
 N_SEG, N_JOINT = len(SEGMENTS), len(JOINTS)
-_LEG_J = [list(JOINTS).index(j) for j in FLEXION_JOINTS]  # left hip, left knee, right hip, right knee
-_LEG_S = [SEGMENTS.index(s) for s in LEG_SEGMENTS]
+_LEG_J = np.array([list(JOINTS).index(j) for j in FLEXION_JOINTS])  # left hip, left knee, right hip, right knee
+_LEG_S = np.array([SEGMENTS.index(s) for s in LEG_SEGMENTS])
 _LO = np.array([HIP_RANGE_DEG[0], KNEE_RANGE_DEG[0]] * 2)  # hip, knee, hip, knee flexion bounds
 _HI = np.array([HIP_RANGE_DEG[1], KNEE_RANGE_DEG[1]] * 2)
 
 
 def angles_usable(angles: np.ndarray) -> bool:
     """Hip and knee angles present, finite and flexion within the plausible range of :mod:`gaitcli.kinematics`."""
-    leg = angles[_LEG_J]
-    if not np.isfinite(leg).all():
-        return False
-    return flexion_usable(leg[:, 2])
+    leg = angles.take(_LEG_J, axis=0)  # (take: a few times faster than fancy indexing on tiny arrays)
+    return bool(np.isfinite(leg).all()) and flexion_usable(leg[:, 2])
 
 
 def flexion_usable(flex: np.ndarray) -> bool:
     """Hip, knee, hip, knee flexion finite and within the plausible ranges of :mod:`gaitcli.kinematics`."""
-    return bool(np.all((flex >= _LO) & (flex <= _HI)))
+    return bool(((flex >= _LO) & (flex <= _HI)).all())
 
 #: One frame as spooled to disk (little-endian, fixed size).
 FRAME_DTYPE = np.dtype([
@@ -191,11 +189,11 @@ def turn_distance(values: np.ndarray, filled: np.ndarray, index: np.ndarray) -> 
 
 def pose_usable(pos: np.ndarray, quat: np.ndarray) -> bool:
     """Leg segments present, within 1 km of the origin, with quaternions of norm 0.9-1.1."""
-    p, q = pos[_LEG_S], quat[_LEG_S].astype(np.float64)
-    if not (np.isfinite(p).all() and np.isfinite(q).all()):
-        return False
-    norm2 = np.einsum("ij,ij->i", q, q)  # 0.9 < |q| < 1.1
-    return bool(np.abs(p).max() < 1000.0 and np.all((norm2 > 0.81) & (norm2 < 1.21)))
+    # NaN fails every comparison and min/max keep it, so the bounds also reject non-finite values
+    p = pos.take(_LEG_S, axis=0)
+    q = quat.take(_LEG_S, axis=0).astype(np.float64)
+    norm2 = (q * q).sum(axis=1)  # 0.9 < |q| < 1.1
+    return bool(-1000.0 < p.min() and p.max() < 1000.0 and 0.81 < norm2.min() and norm2.max() < 1.21)
 
 
 def _store_finite(out: np.ndarray, values: np.ndarray) -> None:
@@ -405,27 +403,33 @@ class FrameBuffer:
             self._data[:keep] = self._data[self._n - keep:self._n]
             self._n = keep
         rec = self._data[self._n]
-        rec["index"] = row.index
-        rec["filled"] = ((FILLED_ANGLES if row.state[_ANGLES] == _FILLED else 0)
-                         | (FILLED_POSE if row.state[_POSE] == _FILLED else 0)
-                         | (FILLED_FLEXION if row.state[_FLEX] == _FILLED else 0)
-                         | (FLEXION_FROM_POSE if row.from_pose else 0))
+        filled = ((FILLED_ANGLES if row.state[_ANGLES] == _FILLED else 0)
+                  | (FILLED_POSE if row.state[_POSE] == _FILLED else 0)
+                  | (FILLED_FLEXION if row.state[_FLEX] == _FILLED else 0)
+                  | (FLEXION_FROM_POSE if row.from_pose else 0))
+        rec["index"], rec["filled"] = row.index, filled
         _store_finite(rec["angles"], row.angles)
         rec["angles"][_LEG_J, 2] = row.flex
         _store_finite(rec["pos"], row.pos)
-        rec["quat"] = row.quat
-        absent = ~np.isfinite(rec["quat"]).all(axis=1)
-        if absent.any():
-            rec["quat"][absent] = (1.0, 0.0, 0.0, 0.0)
+        quat = rec["quat"]
+        quat[...] = row.quat
+        if not np.isfinite(quat).all():
+            quat[~np.isfinite(quat).all(axis=1)] = (1.0, 0.0, 0.0, 0.0)
         self._n += 1
         self.total += 1
-        self._counts["frames"] += 1
-        self._counts["filled_angles"] += bool(rec["filled"] & FILLED_ANGLES)
-        self._counts["filled_pose"] += bool(rec["filled"] & FILLED_POSE)
-        self._counts["filled_flexion"] += bool(rec["filled"] & FILLED_FLEXION)
-        self._counts["flexion_from_pose"] += bool(rec["filled"] & FLEXION_FROM_POSE)
+        counts = self._counts
+        counts["frames"] += 1
+        counts["filled_angles"] += bool(filled & FILLED_ANGLES)
+        counts["filled_pose"] += bool(filled & FILLED_POSE)
+        counts["filled_flexion"] += bool(filled & FILLED_FLEXION)
+        counts["flexion_from_pose"] += bool(filled & FLEXION_FROM_POSE)
         if self.spool is not None:
             self.spool.write(self._data[self._n - 1:self._n].tobytes())
+
+    @property
+    def newest_index(self) -> int | None:
+        """Frame index of the newest final frame (None before the first)."""
+        return int(self._data["index"][self._n - 1]) if self._n else None
 
     def window(self) -> np.ndarray:
         """The last ``history_frames`` final frames (a copy, :data:`FRAME_DTYPE` records)."""

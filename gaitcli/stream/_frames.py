@@ -35,8 +35,14 @@ _ORDER = np.argsort(_PAIR_CODES)
 _PAIR_CODES, _PAIR_INDEX = _PAIR_CODES[_ORDER], _PAIR_INDEX[_ORDER]
 
 
+#: Segment IDs 1..23 in order, as a full-body type 02 datagram carries them (uint32 bytes).
+_EVERY_SEGMENT = np.arange(1, N_SEGMENTS + 1, dtype=np.uint32).tobytes()
+
+
 def pose_arrays(items: Items | None) -> tuple[np.ndarray, np.ndarray]:
     """Type 02 items to positions (23, 3) and quaternions (23, 4) in segment order; NaN where absent."""
+    if items is not None and items.ids.shape == (N_SEGMENTS, 1) and items.ids.tobytes() == _EVERY_SEGMENT:
+        return items.values[:, :3].copy(), items.values[:, 3:7].copy()  # the usual full body, in order
     pos = np.full((N_SEGMENTS, 3), np.nan, dtype=np.float32)
     quat = np.full((N_SEGMENTS, 4), np.nan, dtype=np.float32)
     if items is not None:

@@ -45,6 +45,9 @@ from gaitcli.stream._frames import joint_angle_array, pose_arrays
 from gaitcli.stream._protocol import parse_datagram
 
 _LEG_SEGS = [SEGMENTS.index(s) for s in LEG_SEGMENTS]
+#: The joints the analysis reads (hip and knee of both legs), in the order of their columns.
+_ANALYSED_JOINTS = tuple(j for side in sorted(LEG_JOINTS) for j in LEG_JOINTS[side])
+_ANALYSED_COLS = [list(JOINTS).index(j) for j in _ANALYSED_JOINTS]
 #: Frames held while the rate is estimated (the time codes must span 1 s before that).
 MAX_EARLY = 4800
 #: Frame rates MVN records at; an estimate within 1 % of one is snapped to it.
@@ -112,6 +115,15 @@ class LiveOptions:
         runs events, cycles and phases on the whole window: at 0.1 s that was
         half of the stream handling's CPU at 240 Hz; a cycle waits for the next analysis
         after its look-ahead, on average ``step_s / 2``).
+    min_stride_share : float, default=0.8
+        After a leg's cycle, that leg is not analysed again until its next
+        cycle could be final: this share of the shortest of its last three
+        cycles after the closing heel strike, plus the look-ahead (a stride
+        rarely shortens by a fifth from one to the next; when one does, its
+        row waits for the first analysis after that point, and the rows are
+        the same either way).  Saves a third to a half of the analyses
+        (stream handling at 240 Hz: 3.2 -> 2.6 % of a core in process).
+        0 analyses every leg every ``step_s``.
     subject : str, default="live"
     seed : int, default=0
         Seed of the bootstrap and the identifiability measure (as ``gait score --seed``).
@@ -138,6 +150,7 @@ class LiveOptions:
     gap_clearance_s: float = 0.1
     lookahead_s: float = 0.6
     step_s: float = 0.2
+    min_stride_share: float = 0.8
     subject: str = "live"
     seed: int = 0
     source: str = "stream"
@@ -146,7 +159,11 @@ class LiveOptions:
 
 @dataclass(frozen=True, eq=False)
 class ScoreJob:
-    """Rows of one leg waiting for the score of the window they end in (``defer_scoring``)."""
+    """Rows of one leg waiting for the score of the window they end in (``defer_scoring``).
+
+    ``samples`` is the scoring window as the last row left it; ``changed``:
+    an accepted cycle joined it with one of the rows.
+    """
 
     side: str
     rows: list
@@ -159,14 +176,15 @@ class _Leg:
 
     def __init__(self, window: int):
         self.last_start = -1
+        self.strides: deque = deque(maxlen=3)  # frames from heel strike to heel strike of the last cycles
+        self.resume_at = -1  # stream frame index before which no new cycle can be final (LiveOptions.min_stride_share)
         self.samples: deque = deque(maxlen=window or None)
         self.starts: deque = deque(maxlen=window or None)  # frame index where each of ``samples`` starts
         self.cycles = 0
         self.accepted = 0
         self.apd_trend: deque = deque(maxlen=60)
         self.last: dict | None = None
-        self.pending: list[dict] = []  # rows waiting for a score (defer_scoring)
-        self.changed = False  # an accepted cycle joined the window since the last score
+        self.pending: list[ScoreJob] = []  # each row waiting for a score, with its window (defer_scoring)
         self.busy = False
 
 
@@ -228,7 +246,7 @@ class LiveSession:
         pos, quat = pose_arrays(frame.pose)
         self.buffer.push(frame.sample, joint_angle_array(frame.angles), pos, quat)
         if self.buffer.total >= self._next_analysis:
-            self._next_analysis = self.buffer.total + max(1, int(round(self.options.step_s * self.rate_hz)))
+            self._next_analysis = self.buffer.total + self._step_frames()
             return self._analyse(final=False)
         return []
 
@@ -260,23 +278,40 @@ class LiveSession:
 
     # -- analysis ---------------------------------------------------------------------------------------
     def recording(self, win: np.ndarray, pos: np.ndarray | None = None) -> Recording:
-        """A :class:`Recording` of buffered frames (the leg segments' pose, all joints); ``pos`` replaces
-        the frames' segment positions (``win["pos"]``)."""
+        """A :class:`Recording` of buffered frames (the leg segments' pose, the hip and knee angles); ``pos``
+        replaces the frames' segment positions (``win["pos"]``)."""
         if self.lengths is None and win.size >= self.rate_hz:
             self.lengths = link_points(win)
         meta = RecordingMeta("mvnx", "4", float(self.rate_hz), subject_label=self.options.subject,
-                             configuration="FullBody", segments=SEGMENTS, joints=tuple(JOINTS),
+                             configuration="FullBody", segments=SEGMENTS, joints=_ANALYSED_JOINTS,
                              points=self.lengths or {}, app_build="gaitcli stream")
         index = win["index"].astype(np.int64)
         return Recording(
             path=self.options.source, meta=meta, frame_index=index, time_s=index / self.rate_hz,
-            joint_angles=as_recorded(win["angles"]),
+            joint_angles=as_recorded(win["angles"][:, _ANALYSED_COLS]),
             positions={s: as_recorded((win["pos"] if pos is None else pos)[:, i])
                        for s, i in zip(LEG_SEGMENTS, _LEG_SEGS)},
             orientations={s: as_recorded(win["quat"][:, i]) for s, i in zip(LEG_SEGMENTS, _LEG_SEGS)},
         )
 
+    def _step_frames(self) -> int:
+        return max(1, int(round(self.options.step_s * self.rate_hz)))
+
+    def seconds_to_analysis(self) -> float | None:
+        """Stream time until the next analysis that can find a cycle (``min_stride_share``); None before the
+        stream's rate is known.  ``gait live`` stops gathering datagrams for it."""
+        if self.buffer is None or self.buffer.newest_index is None:
+            return None
+        wait, step = self._next_analysis - self.buffer.total, self._step_frames()
+        need = min(st.resume_at for st in self.legs.values()) - self.buffer.newest_index
+        if need > wait:
+            wait += -(-(need - wait) // step) * step
+        return wait / self.rate_hz
+
     def _analyse(self, final: bool) -> list[dict]:
+        newest = self.buffer.newest_index
+        if newest is None or not (final or any(newest >= st.resume_at for st in self.legs.values())):
+            return []  # no leg's next cycle can be final yet
         win = self.buffer.window()
         if win.size < 2:
             return []
@@ -285,6 +320,8 @@ class LiveSession:
         rows = []
         self._refilled = {}  # per analysis and leg: the window analysed with its lost positions refilled
         for side, state in self.legs.items():
+            if not final and newest < state.resume_at:
+                continue  # the leg's next cycle cannot be final yet
             try:
                 lc = pipe.analyse(self.pipeline, rec, side, self.options.subject)
             except GaitError as exc:  # e.g. legs frozen in this window; the next window may do
@@ -295,6 +332,11 @@ class LiveSession:
                 if start <= state.last_start or cycle.end > horizon:
                     continue
                 state.last_start = start
+                end = int(win["index"][min(cycle.end, win.size - 1)])  # the closing heel strike
+                state.strides.append(end - start)
+                if self.options.min_stride_share > 0:
+                    state.resume_at = end + int(self.options.min_stride_share * min(state.strides)) \
+                        + int(round(self.options.lookahead_s * self.rate_hz))
                 row = self._cycle_row(side, state, lc, cycle, win, rec)
                 if row is not None:
                     rows.append(row)
@@ -340,8 +382,7 @@ class LiveSession:
         row.update(lost_frames=self.assembler.stats.lost_frames, model_sha256=self.pipeline.model_sha256,
                    version=self.pipeline.version)
         if o.defer_scoring:
-            state.pending.append(row)
-            state.changed |= samples is not None
+            state.pending.append(ScoreJob(side, [row], list(state.samples), samples is not None))
             return None
         return self._scored(side, [row], list(state.samples), samples is not None)[0]
 
@@ -392,16 +433,28 @@ class LiveSession:
         return shift, abs(pipe.cycle_apd(self.pipeline, alt) - base) / max(base, 1e-300)
 
     # -- scoring ------------------------------------------------------------------------------------------
-    def take_job(self) -> ScoreJob | None:
-        """With ``defer_scoring``: the next leg whose new cycles wait for a score (None if none or busy)."""
-        for side in sorted(self.legs, key=lambda k: self.legs[k].pending[0]["end_s"] if self.legs[k].pending else 1e300):
+    def take_job(self, single: bool = False) -> ScoreJob | None:
+        """With ``defer_scoring``: the next leg whose new cycles wait for a score (None if none or busy).
+
+        The job holds every waiting row of the leg (scored together: the window
+        of the last), or with ``single`` only the first (scored with its own
+        window, as without ``defer_scoring``).
+        """
+        for side in sorted(self.legs, key=lambda k: self.legs[k].pending[0].rows[0]["end_s"] if self.legs[k].pending
+                           else 1e300):
             st = self.legs[side]
             if st.pending and not st.busy:
                 st.busy = True
-                job = ScoreJob(side, st.pending, list(st.samples), st.changed)
-                st.pending, st.changed = [], False
-                return job
+                take = st.pending[:1] if single else st.pending
+                st.pending = st.pending[len(take):]
+                return ScoreJob(side, [r for job in take for r in job.rows], take[-1].samples,
+                                any(job.changed for job in take))
         return None
+
+    @property
+    def waiting(self) -> bool:
+        """Rows wait for a score or are being scored (``defer_scoring``)."""
+        return any(st.pending or st.busy for st in self.legs.values())
 
     def run_job(self, job: ScoreJob) -> list[dict]:
         """Score a job (the heavy part; touches no session state) and return its rows, completed."""

@@ -72,6 +72,7 @@ def load_pipeline(path: str | Path) -> LivePipeline:
             "stream does not carry; train the reference with --events zeni (or auto on files without footContacts)",
             file=str(path),
         )
+    import scipy.signal  # noqa: F401  the event detectors' (lazy) import, done before the stream starts
     return LivePipeline(model, model.pipeline, sha256_file(path))
 
 

@@ -1,9 +1,18 @@
-"""The UDP side of ``gait live``: a receiving thread, the session loop and the terminal view.
+"""The UDP side of ``gait live``: the receive loop, the scoring thread and the terminal view.
 
-A thread does nothing but read the socket into a queue, so datagrams are not
-lost in the kernel while a cycle is being scored; the main thread feeds the
-session, prints the rows and redraws the view.  Only the address the user
-gives is bound (default 127.0.0.1); nothing is sent.
+The main thread reads the socket itself, without a thread of its own: it
+waits for a datagram, reads everything that has arrived, feeds it to the
+session, and then gives the stream ``batch_s`` (10 ms) to gather the next
+datagrams before reading again, or less when the session's next analysis is
+due sooner (:meth:`LiveSession.seconds_to_analysis`), so a cycle's row does not
+wait for the batch.  The work is done in about a hundred pieces a second
+instead of one per datagram (at 240 Hz full body, 720 datagrams a second:
+with a reader thread and a queue the process took 15-18 % of a core, now
+8-9 %; README "Live scoring").  Scoring runs on a worker thread, so the main
+thread is never busy for longer than one analysis of the history window (a
+few milliseconds) and the kernel's receive buffer (a fraction of a second on
+Linux defaults) does not overflow.  Only the address the user gives is bound (default 127.0.0.1);
+nothing is sent.
 """
 
 from __future__ import annotations
@@ -11,10 +20,12 @@ from __future__ import annotations
 import contextlib
 import queue
 import re
+import select
 import signal
 import socket
 import threading
 import time
+from collections import deque
 from typing import Callable
 
 from rich.console import Console, Group
@@ -26,11 +37,13 @@ from gaitcli.stream._live import LiveSession
 
 #: Kernel receive buffer asked for (Linux caps it at net.core.rmem_max).
 RCVBUF = 4 << 20
+#: Stream time gathered between two reads of the socket (s): adds at most this to a row's latency.
+BATCH_S = 0.01
 _BARS = "▁▂▃▄▅▆▇█"
 
 
 def open_socket(bind: str, port: int) -> socket.socket:
-    """A UDP socket bound to ``bind:port``.
+    """A non-blocking UDP socket bound to ``bind:port``.
 
     Raises
     ------
@@ -45,39 +58,45 @@ def open_socket(bind: str, port: int) -> socket.socket:
     except OSError as exc:
         sock.close()
         raise GaitUsageError(f"cannot listen on {bind}:{port}: {exc.strerror or exc}") from None
-    sock.settimeout(0.1)
+    sock.setblocking(False)
     return sock
 
 
-def _reader(sock: socket.socket, out: queue.Queue, stop: threading.Event, dropped: list[int],
-            latest: list[float | None]) -> None:
-    while not stop.is_set():
+def _drain(sock: socket.socket, into: deque, limit: int) -> int:
+    """Append every datagram waiting in the socket to ``into`` (at most ``limit`` held); returns those dropped."""
+    dropped = 0
+    while True:
         try:
             data = sock.recv(65535)
-        except socket.timeout:
-            continue
-        except OSError:
-            return
-        latest[0] = time.perf_counter()
-        try:
-            out.put_nowait((time.perf_counter(), data))
-        except queue.Full:
-            dropped[0] += 1
+        except (BlockingIOError, InterruptedError):
+            return dropped
+        except OSError:  # e.g. ICMP errors reported on the socket; the next read goes on
+            return dropped
+        if len(into) < limit:
+            into.append(data)
+        else:
+            dropped += 1
 
 
 class Scorer:
     """Scores a session's completed cycles on a worker thread (``LiveOptions.defer_scoring``).
 
-    One job at a time; the cycles that complete while a job runs are scored
-    together in the next one, so the session keeps up with the stream
-    however long scoring takes.
+    One job at a time.  By default the cycles that complete while a job runs
+    are scored together in the next one, so the session keeps up with the
+    stream however long scoring takes; with ``single`` each cycle is scored
+    with its own window and :attr:`holding` asks the caller to feed no more
+    datagrams until it is done (``gait live --every-cycle``).  :attr:`wakeup`
+    becomes readable when a job finishes (for ``select``).
     """
 
-    def __init__(self, session: LiveSession):
+    def __init__(self, session: LiveSession, single: bool = False):
         self.session = session
+        self.single = single
         self.jobs: queue.Queue = queue.Queue()
         self.done: queue.Queue = queue.Queue()
         self.busy = False
+        self.wakeup, self._notify = socket.socketpair()
+        self.wakeup.setblocking(False)
         self.thread = threading.Thread(target=self._work, daemon=True)
         self.thread.start()
 
@@ -87,6 +106,7 @@ class Scorer:
                 self.done.put((job, self.session.run_job(job)))
             except BaseException as exc:  # handed to the main thread, which raises it
                 self.done.put((job, exc))
+            self._notify.send(b"x")
 
     def _collect(self, job, rows) -> list[dict]:
         self.busy = False
@@ -94,50 +114,67 @@ class Scorer:
             raise rows
         return self.session.finish_job(job, rows)
 
+    @property
+    def holding(self) -> bool:
+        """With ``single``: a cycle waits for its score, so no datagram should be fed now."""
+        return self.single and self.session.waiting
+
     def poll(self) -> list[dict]:
         """Rows of a finished job, and the next job started; never blocks."""
+        with contextlib.suppress(BlockingIOError):
+            self.wakeup.recv(4096)
         out = []
         while not self.done.empty():
             out += self._collect(*self.done.get())
-        if not self.busy and (job := self.session.take_job()) is not None:
+        if not self.busy and (job := self.session.take_job(self.single)) is not None:
             self.busy = True
             self.jobs.put(job)
         return out
+
+    def wait(self) -> list[dict]:
+        """Rows of the running job once it is done (and the next job started); [] when idle."""
+        out = self._collect(*self.done.get()) if self.busy else []
+        return out + self.poll()
 
     def drain(self) -> list[dict]:
         """Score everything still waiting (end of the session), then stop the thread."""
         out = self.poll()
         while self.busy:
-            out += self._collect(*self.done.get())
-            out += self.poll()
+            out += self.wait()
         self.jobs.put(None)
         self.thread.join()
+        self.wakeup.close()
+        self._notify.close()
         return out
 
 
-def run_session(session: LiveSession, sock: socket.socket, *, emit: Callable[[dict, float], None],
+def run_session(session: LiveSession, sock: socket.socket, *, emit: Callable[[dict], None],
                 duration_s: float | None = None, idle_timeout_s: float | None = None,
-                console: Console | None = None, max_queue: int = 200_000) -> bool:
+                console: Console | None = None, every_cycle: bool = False, batch_s: float = BATCH_S,
+                max_backlog: int = 200_000) -> bool:
     """Receive until ``duration_s`` / ``idle_timeout_s`` / Ctrl-C; returns True when interrupted.
 
-    The idle clock starts with the first datagram (a session may be started
-    before MVN streams); ``duration_s`` counts from the start.
-
-    ``emit(row, arrival)`` is called for every row, with the arrival time
-    (``time.perf_counter``) of the datagram that completed it.  The session is
-    finished (last cycles analysed) before returning.
+    ``session`` must have ``defer_scoring``; rows are scored on a
+    :class:`Scorer` thread (with ``every_cycle`` each cycle with its own
+    window, the datagrams that arrive meanwhile held back; at most
+    ``max_backlog``, the rest counted as ``queue_overflow``).  The idle clock
+    starts with the first datagram (a session may be started before MVN
+    streams); ``duration_s`` counts from the start.  ``emit(row)`` is called
+    for every row.  The session is finished (last cycles analysed and scored)
+    before returning.
     """
+    if not session.options.defer_scoring:
+        raise ValueError("run_session scores on a worker thread: the session needs defer_scoring")
     main = threading.current_thread() is threading.main_thread()
     # Ctrl-C (SIGINT) ends the session cleanly even when the process was started with SIGINT ignored, as a
     # background job of a non-interactive shell (`gait live ... &` in a script) is
     default_int = signal.signal(signal.SIGINT, signal.default_int_handler) if main else None
-    inbox: queue.Queue = queue.Queue(maxsize=max_queue)
-    stop = threading.Event()
-    overflow = [0]
+    scorer = Scorer(session, single=every_cycle)
+    backlog: deque = deque()
+    overflow = 0
     start = time.perf_counter()
-    latest: list[float | None] = [None]  # the idle clock starts with the first datagram
-    thread = threading.Thread(target=_reader, args=(sock, inbox, stop, overflow, latest), daemon=True)
-    thread.start()
+    latest: float | None = None  # the idle clock starts with the first datagram
+    next_read = start
     interrupted = False
     live = None
     if console is not None and console.is_terminal:
@@ -147,27 +184,40 @@ def run_session(session: LiveSession, sock: socket.socket, *, emit: Callable[[di
                     redirect_stdout=False, redirect_stderr=False)  # stdout carries the JSON rows
         live.start()
     shown = 0.0
-    scorer = Scorer(session) if session.options.defer_scoring else None
+
+    def pump() -> None:
+        """Feed the backlog as far as the scorer allows; emit what is done."""
+        for row in scorer.poll():
+            emit(row)
+        while backlog and not scorer.holding:
+            for row in session.feed(backlog.popleft()):
+                emit(row)
+            if every_cycle and session.waiting:
+                for row in scorer.poll():
+                    emit(row)
+        for row in scorer.poll():  # start scoring what the datagrams completed
+            emit(row)
+
     try:
         while True:
             now = time.perf_counter()
             if duration_s is not None and now - start >= duration_s:
                 break
-            try:
-                arrival, data = inbox.get(timeout=0.05)
-            except queue.Empty:
-                arrival, data = now, None
-            if data is not None:
-                for row in session.feed(data):
-                    emit(row, arrival)
-            if scorer is not None:
-                for row in scorer.poll():
-                    emit(row, time.perf_counter())
+            reading = now >= next_read  # otherwise the stream gathers the next batch; only a score wakes us
+            ready, _, _ = select.select([sock, scorer.wakeup] if reading else [scorer.wakeup], [], [],
+                                        0.05 if reading else next_read - now)
+            if sock in ready:
+                latest = time.perf_counter()
+                overflow += _drain(sock, backlog, max_backlog)
+            pump()
+            if sock in ready:  # gather the next datagrams, but never past the next analysis's frame
+                due = session.seconds_to_analysis()
+                next_read = latest + (batch_s if due is None else min(batch_s, max(due, 0.0)))
             if live is not None and now - shown > 0.25:
                 live.update(render(session))
                 shown = now
-            if data is None and idle_timeout_s is not None and latest[0] is not None \
-                    and time.perf_counter() - latest[0] >= idle_timeout_s:
+            if reading and sock not in ready and idle_timeout_s is not None and latest is not None \
+                    and time.perf_counter() - latest >= idle_timeout_s:
                 break
     except KeyboardInterrupt:
         interrupted = True
@@ -175,19 +225,17 @@ def run_session(session: LiveSession, sock: socket.socket, *, emit: Callable[[di
         if main:  # a second Ctrl-C must not cut the cleanup short
             signal.signal(signal.SIGINT, signal.SIG_IGN)
         try:
-            stop.set()
-            thread.join()
-            while not inbox.empty():  # what arrived before the end still counts
-                arrival, data = inbox.get_nowait()
-                for row in session.feed(data):
-                    emit(row, arrival)
-            end = time.perf_counter()
+            overflow += _drain(sock, backlog, max_backlog)  # what arrived before the end still counts
+            pump()
+            while backlog:
+                for row in scorer.wait():
+                    emit(row)
+                pump()
             for row in session.finish():
-                emit(row, end)
-            if scorer is not None:
-                for row in scorer.drain():
-                    emit(row, time.perf_counter())
-            session.assembler.stats.rejected["queue_overflow"] += overflow[0]
+                emit(row)
+            for row in scorer.drain():
+                emit(row)
+            session.assembler.stats.rejected["queue_overflow"] += overflow
             if live is not None:
                 live.update(render(session))
                 live.stop()
@@ -251,11 +299,13 @@ def render(session: LiveSession) -> Group:
 
 
 def run_live(model_path, options, *, bind: str, port: int, record=None, duration_s: float | None = None,
-             idle_timeout_s: float | None = None, console: Console | None = None,
+             idle_timeout_s: float | None = None, console: Console | None = None, every_cycle: bool = False,
              write_line: Callable[[str], None] = print,
              on_ready: Callable[[str], None] = lambda note: None) -> tuple[dict, bool]:
     """``gait live``: load the model, listen, score, and write the ``--record`` file at the end.
 
+    ``options.defer_scoring`` is set (scoring runs on the :class:`Scorer` thread);
+    ``every_cycle`` scores each cycle with its own window (:func:`run_session`).
     Returns the session summary and whether the session was interrupted by Ctrl-C.
     """
     import json
@@ -270,7 +320,7 @@ def run_live(model_path, options, *, bind: str, port: int, record=None, duration
 
     pipeline = load_pipeline(model_path)
     source = str(Path(record).resolve()) if record else f"udp://{bind}:{port}"
-    options = replace(options, source=source)
+    options = replace(options, source=source, defer_scoring=True)
     spool = None
     if record:
         try:
@@ -287,8 +337,8 @@ def run_live(model_path, options, *, bind: str, port: int, record=None, duration
                 for note in session.notes:
                     on_ready(note)
                 interrupted = run_session(
-                    session, sock, emit=lambda row, _: write_line(json.dumps(jsonable(row))),
-                    duration_s=duration_s, idle_timeout_s=idle_timeout_s, console=console)
+                    session, sock, emit=lambda row: write_line(json.dumps(jsonable(row))), duration_s=duration_s,
+                    idle_timeout_s=idle_timeout_s, console=console, every_cycle=every_cycle)
         summary = session.summary()
         if record:
             main = threading.current_thread() is threading.main_thread()
