@@ -66,6 +66,27 @@ def sq_distances(X: np.ndarray, C: np.ndarray) -> np.ndarray:
     return D
 
 
+def _logsumexp_rows(a: np.ndarray) -> np.ndarray:
+    """``scipy.special.logsumexp(a, axis=1, keepdims=True)`` of a real 2-D array, bit for bit.
+
+    The same operations as scipy's (1.15-1.16) for real input without weights,
+    written out because its array-API dispatch costs about three times the
+    arithmetic on the (N, M) features of a live score: the row maximum and the
+    elements equal to it are taken out of the sum, ``log1p`` of the rest over
+    their count, plus the log of the count and the maximum.  A test holds it
+    equal to scipy's on random, far-away and tied rows.  The rounding matters:
+    normalising by the plain sum instead (equal to 2e-16) moved the normal APDs
+    of the quick validation (``tests/test_validation.py``) by 30 %, through the
+    discrete choices of training (the number of RBFs by cross-validation).
+    """
+    a_max = a.max(axis=1, keepdims=True)
+    at_max = a == a_max
+    m = at_max.sum(axis=1, keepdims=True, dtype=a.dtype)
+    s = np.exp(np.where(at_max, -np.inf, a) - a_max).sum(axis=1, keepdims=True, dtype=a.dtype)
+    s = np.where(s == 0, s, s / m)
+    return np.log1p(s) + np.log(m) + a_max
+
+
 def kmeans_centres(X: np.ndarray, n_centres: int, *, seed: int) -> np.ndarray:
     """Deterministic k-means centres (k-means++ seeding, then Lloyd iterations).
 
@@ -187,12 +208,11 @@ class RBFBasis:
     def __call__(self, X: np.ndarray) -> np.ndarray:
         """Features ``beta(x_n)`` for each state.
 
-        ``beta_m = exp(l_m) / sum_j exp(l_j)`` with
-        ``l_m = -(|x - c_m|^2 - min_j |x - c_j|^2) / (2 sigma^2)``, which equals
-        ``K(x - c_m) / sum_j K(x - c_j)`` but never underflows to 0/0: the
-        nearest centre has ``l = 0``, so every denominator lies in ``[1, M]``
-        (the shift is what ``logsumexp`` would do), and far from all centres
-        the nearest centre's feature tends to 1.
+        ``beta_m = exp(l_m - logsumexp(l))`` with
+        ``l_m = -(|x - c_m|^2 - min_j |x - c_j|^2) / (2 sigma^2)``, which
+        equals ``K(x - c_m) / sum_j K(x - c_j)`` but never underflows to 0/0:
+        far from all centres the nearest centre's feature tends to 1.
+        ``logsumexp`` is :func:`_logsumexp_rows`.
 
         Parameters
         ----------
@@ -203,14 +223,11 @@ class RBFBasis:
         ndarray, shape (N, M)
             Non-negative rows summing to 1.
         """
-        K = sq_distances(X, self.centres)
+        D = sq_distances(X, self.centres)
         # Shift by the row minimum before scaling (exact subtraction of close
         # numbers), so the log-kernels keep full relative precision far away.
-        K -= K.min(axis=1, keepdims=True)
-        K /= -2.0 * self.sigma2  # l_m, in place
-        np.exp(K, out=K)
-        K /= K.sum(axis=1, keepdims=True)
-        return K
+        logK = -(D - D.min(axis=1, keepdims=True)) / (2.0 * self.sigma2)
+        return np.exp(logK - _logsumexp_rows(logK))
 
 
 def fit_basis(X: np.ndarray, n_centres: int, *, seed: int) -> RBFBasis:

@@ -32,6 +32,22 @@ def test_features_rows_sum_to_one_and_match_direct_formula():
     assert F.shape == (50, 7)
 
 
+def test_row_logsumexp_is_scipys_bit_for_bit():
+    from scipy.special import logsumexp
+
+    from gaitcli.rbf import _logsumexp_rows
+
+    rng = np.random.default_rng(7)
+    for case in range(60):
+        n, m = int(rng.integers(1, 200)), int(rng.integers(1, 30))
+        a = rng.normal(size=(n, m)) * [0.1, 1.0, 30.0, 1e4][case % 4]
+        if case % 3 == 0:
+            a[:, -1] = a.max(axis=1)  # ties at the maximum
+        if case % 5 == 0:
+            a -= a.max(axis=1, keepdims=True)  # the features' case: every row's maximum is 0
+        np.testing.assert_array_equal(_logsumexp_rows(a), logsumexp(a, axis=1, keepdims=True))
+
+
 def test_far_away_states_are_finite_and_pick_nearest_centre():
     C = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
     basis = RBFBasis(centres=C, sigma2=0.05)

@@ -8,7 +8,7 @@ due sooner (:meth:`LiveSession.seconds_to_analysis`), so a cycle's row does not
 wait for the batch.  The work is done in about a hundred pieces a second
 instead of one per datagram (at 240 Hz full body, 720 datagrams a second:
 with a reader thread and a queue the process took 15-18 % of a core, now
-8-9 %; README "Live scoring").  Scoring runs on a worker thread, so the main
+8-10 %; README "Live scoring").  Scoring runs on a worker thread, so the main
 thread is never busy for longer than one analysis of the history window (a
 few milliseconds) and the kernel's receive buffer (a fraction of a second on
 Linux defaults) does not overflow.  Only the address the user gives is bound (default 127.0.0.1);
