@@ -43,15 +43,17 @@ from gaitcli.recording import LEG_SEGMENTS
 from gaitcli.stream._frames import FLEXION_JOINTS, leg_flexion_from_pose
 
 N_SEG, N_JOINT = len(SEGMENTS), len(JOINTS)
-_LEG_J = np.array([list(JOINTS).index(j) for j in FLEXION_JOINTS])  # left hip, left knee, right hip, right knee
-_LEG_S = np.array([SEGMENTS.index(s) for s in LEG_SEGMENTS])
+#: Rows of :data:`~gaitcli.stream._frames.FLEXION_JOINTS` (left hip, left knee, right hip, right knee) in the
+#: frames' joint order, and of :data:`gaitcli.recording.LEG_SEGMENTS` in their segment order.
+FLEXION_ROWS = np.array([list(JOINTS).index(j) for j in FLEXION_JOINTS])
+LEG_SEGMENT_ROWS = np.array([SEGMENTS.index(s) for s in LEG_SEGMENTS])
 _LO = np.array([HIP_RANGE_DEG[0], KNEE_RANGE_DEG[0]] * 2)  # hip, knee, hip, knee flexion bounds
 _HI = np.array([HIP_RANGE_DEG[1], KNEE_RANGE_DEG[1]] * 2)
 
 
 def angles_usable(angles: np.ndarray) -> bool:
     """Hip and knee angles present, finite and flexion within the plausible range of :mod:`gaitcli.kinematics`."""
-    leg = angles.take(_LEG_J, axis=0)  # (take: a few times faster than fancy indexing on tiny arrays)
+    leg = angles.take(FLEXION_ROWS, axis=0)  # (take: a few times faster than fancy indexing on tiny arrays)
     return bool(np.isfinite(leg).all()) and flexion_usable(leg[:, 2])
 
 
@@ -190,8 +192,8 @@ def turn_distance(values: np.ndarray, filled: np.ndarray, index: np.ndarray) -> 
 def pose_usable(pos: np.ndarray, quat: np.ndarray) -> bool:
     """Leg segments present, within 1 km of the origin, with quaternions of norm 0.9-1.1."""
     # NaN fails every comparison and min/max keep it, so the bounds also reject non-finite values
-    p = pos.take(_LEG_S, axis=0)
-    q = quat.take(_LEG_S, axis=0).astype(np.float64)
+    p = pos.take(LEG_SEGMENT_ROWS, axis=0)
+    q = quat.take(LEG_SEGMENT_ROWS, axis=0).astype(np.float64)
     norm2 = (q * q).sum(axis=1)  # 0.9 < |q| < 1.1
     return bool(-1000.0 < p.min() and p.max() < 1000.0 and 0.81 < norm2.min() and norm2.max() < 1.21)
 
@@ -302,7 +304,7 @@ class FrameBuffer:
         """The frame's hip and knee flexion and whether it comes from the pose (None: neither message has it)."""
         tol = self.pose_flexion_tol_deg
         if angles_ok:
-            flex = angles[_LEG_J, 2].astype(np.float64)
+            flex = angles[FLEXION_ROWS, 2].astype(np.float64)
             if pose_ok and tol is not None:
                 self._both.append([flex, quat, None])
             return flex, False
@@ -409,7 +411,7 @@ class FrameBuffer:
                   | (FLEXION_FROM_POSE if row.from_pose else 0))
         rec["index"], rec["filled"] = row.index, filled
         _store_finite(rec["angles"], row.angles)
-        rec["angles"][_LEG_J, 2] = row.flex
+        rec["angles"][FLEXION_ROWS, 2] = row.flex
         _store_finite(rec["pos"], row.pos)
         quat = rec["quat"]
         quat[...] = row.quat

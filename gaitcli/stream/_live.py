@@ -32,22 +32,19 @@ from typing import BinaryIO
 import numpy as np
 
 from gaitcli.errors import GaitError
-from gaitcli.io.mvnx_writer import JOINTS, SEGMENTS
+from gaitcli.io.mvnx_writer import SEGMENTS
 from gaitcli.kinematics import FLEXION
 from gaitcli.kinematics import JOINTS as LEG_JOINTS
 from gaitcli.recording import LEG_SEGMENTS, Recording, RecordingMeta
 from gaitcli.stream import _pipeline as pipe
 from gaitcli.stream._assemble import FrameAssembler, StreamFrame
 from gaitcli.stream._buffer import (
-    FILLED_FLEXION, FILLED_POSE, FLEXION_FROM_POSE, FrameBuffer, one_sided_refill, turn_distance,
+    FILLED_FLEXION, FILLED_POSE, FLEXION_FROM_POSE, FLEXION_ROWS, LEG_SEGMENT_ROWS, FrameBuffer, one_sided_refill,
+    turn_distance,
 )
-from gaitcli.stream._frames import joint_angle_array, pose_arrays
+from gaitcli.stream._frames import FLEXION_JOINTS, joint_angle_array, pose_arrays
 from gaitcli.stream._protocol import parse_datagram
 
-_LEG_SEGS = [SEGMENTS.index(s) for s in LEG_SEGMENTS]
-#: The joints the analysis reads (hip and knee of both legs), in the order of their columns.
-_ANALYSED_JOINTS = tuple(j for side in sorted(LEG_JOINTS) for j in LEG_JOINTS[side])
-_ANALYSED_COLS = [list(JOINTS).index(j) for j in _ANALYSED_JOINTS]
 #: Frames held while the rate is estimated (the time codes must span 1 s before that).
 MAX_EARLY = 4800
 #: Frame rates MVN records at; an estimate within 1 % of one is snapped to it.
@@ -283,15 +280,15 @@ class LiveSession:
         if self.lengths is None and win.size >= self.rate_hz:
             self.lengths = link_points(win)
         meta = RecordingMeta("mvnx", "4", float(self.rate_hz), subject_label=self.options.subject,
-                             configuration="FullBody", segments=SEGMENTS, joints=_ANALYSED_JOINTS,
+                             configuration="FullBody", segments=SEGMENTS, joints=FLEXION_JOINTS,
                              points=self.lengths or {}, app_build="gaitcli stream")
         index = win["index"].astype(np.int64)
         return Recording(
             path=self.options.source, meta=meta, frame_index=index, time_s=index / self.rate_hz,
-            joint_angles=as_recorded(win["angles"][:, _ANALYSED_COLS]),
+            joint_angles=as_recorded(win["angles"][:, FLEXION_ROWS]),
             positions={s: as_recorded((win["pos"] if pos is None else pos)[:, i])
-                       for s, i in zip(LEG_SEGMENTS, _LEG_SEGS)},
-            orientations={s: as_recorded(win["quat"][:, i]) for s, i in zip(LEG_SEGMENTS, _LEG_SEGS)},
+                       for s, i in zip(LEG_SEGMENTS, LEG_SEGMENT_ROWS)},
+            orientations={s: as_recorded(win["quat"][:, i]) for s, i in zip(LEG_SEGMENTS, LEG_SEGMENT_ROWS)},
         )
 
     def _step_frames(self) -> int:
@@ -316,7 +313,8 @@ class LiveSession:
         if win.size < 2:
             return []
         rec = self.recording(win)
-        horizon = win.size if final else win.size - int(round(self.options.lookahead_s * self.rate_hz))
+        lookahead = int(round(self.options.lookahead_s * self.rate_hz))
+        horizon = win.size if final else win.size - lookahead
         rows = []
         self._refilled = {}  # per analysis and leg: the window analysed with its lost positions refilled
         for side, state in self.legs.items():
@@ -335,8 +333,7 @@ class LiveSession:
                 end = int(win["index"][min(cycle.end, win.size - 1)])  # the closing heel strike
                 state.strides.append(end - start)
                 if self.options.min_stride_share > 0:
-                    state.resume_at = end + int(self.options.min_stride_share * min(state.strides)) \
-                        + int(round(self.options.lookahead_s * self.rate_hz))
+                    state.resume_at = end + int(self.options.min_stride_share * min(state.strides)) + lookahead
                 row = self._cycle_row(side, state, lc, cycle, win, rec)
                 if row is not None:
                     rows.append(row)
@@ -409,8 +406,8 @@ class LiveSession:
             return 0, 0.0
         if side not in self._refilled:
             pos = win["pos"].copy()
-            legs = pos[:, _LEG_SEGS].reshape(win.size, -1).astype(np.float64)
-            pos[:, _LEG_SEGS] = one_sided_refill(legs, filled, win["index"]).reshape(win.size, len(_LEG_SEGS), 3)
+            legs = pos[:, LEG_SEGMENT_ROWS].reshape(win.size, -1).astype(np.float64)
+            pos[:, LEG_SEGMENT_ROWS] = one_sided_refill(legs, filled, win["index"]).reshape(win.size, len(LEG_SEGMENT_ROWS), 3)
             try:
                 self._refilled[side] = pipe.analyse(self.pipeline, self.recording(win, pos), side, self.options.subject)
             except GaitError:

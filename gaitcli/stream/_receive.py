@@ -189,12 +189,9 @@ def run_session(session: LiveSession, sock: socket.socket, *, emit: Callable[[di
         """Feed the backlog as far as the scorer allows; emit what is done."""
         for row in scorer.poll():
             emit(row)
-        while backlog and not scorer.holding:
+        while backlog and not scorer.holding:  # (holding: a completed cycle waits, with every_cycle)
             for row in session.feed(backlog.popleft()):
                 emit(row)
-            if every_cycle and session.waiting:
-                for row in scorer.poll():
-                    emit(row)
         for row in scorer.poll():  # start scoring what the datagrams completed
             emit(row)
 
