@@ -29,6 +29,7 @@ from gaitcli import __version__
 from gaitcli.errors import GaitDataError
 from gaitcli.modelfile import FORMAT, jsonable, read_model, write_model
 from gaitcli.apd import fit_phases, projected_difference
+from gaitcli.bands import KinematicReference
 from gaitcli.calibration import ALPHA, CycleTable, PredictionLimit, matched_reference, prediction_limit
 from gaitcli.identifiability import CohortConstraint, cohort_constraint, phase_identifiability, speed_spread
 from gaitcli.learning import LinearTemplate, NullspacePolicy, RBFTemplate, Step1Options, Step2Share, step2_share
@@ -38,7 +39,7 @@ from gaitcli.rbf import MAX_KMEANS_POINTS, RBFBasis
 from gaitcli.samples import Samples, cycle_curves
 from gaitcli.threads import single_threaded_blas
 
-SCHEMA_VERSION = 4
+SCHEMA_VERSION = 5
 #: What Step 2 may fit ``pi_ref`` to (:class:`ReferenceModel` ``policy_target``).
 POLICY_TARGETS = ("cohort", "step1")
 #: Fewest healthy subjects a reference is trained from.  The leave-one-subject-out calibration scores
@@ -313,6 +314,7 @@ class ReferenceModel:
             "sd": np.sqrt(m2 / (n_cycles - 1)) if n_cycles > 1 else np.zeros_like(mean),
             "phase_start_pct": start_pct,
         }
+        self.kinematic_ = _kinematic_reference(step1)
         rates = {r.rate_hz for r in step1}
         self.cohort_ = {
             "subjects": [r.subject for r in step1],
@@ -383,10 +385,24 @@ class ReferenceModel:
         """
         self.check_is_fitted()
         weights = {k: float(np.mean(samples.phase == k)) for k in sorted(int(k) for k in np.unique(samples.phase))}
+        return self._matched_limit(samples, weights, self.alpha)
+
+    def phase_limits(self, samples: Samples, alpha: float) -> list[PredictionLimit]:
+        """Per phase of ``samples``: the healthy limit of that phase's APD term alone, at rate ``alpha``.
+
+        As :meth:`healthy_limit`, with each phase against its own healthy
+        distribution (the matched training terms of that phase); with ``alpha``
+        the family's rate divided by the number of phases, the phases share
+        one false-alarm rate (issue #33).
+        """
+        self.check_is_fitted()
+        return [self._matched_limit(samples, {k: 1.0}, alpha) for k in sorted(int(k) for k in np.unique(samples.phase))]
+
+    def _matched_limit(self, samples: Samples, weights: dict[int, float], alpha: float) -> PredictionLimit:
         values = matched_reference(self.loso_cycles_, self._durations(samples)[0], weights, self.sigma2_ref_)
         ok = np.isfinite(values) & (values > 0)
         groups = np.unique(self.loso_cycles_.group)[ok]
-        return prediction_limit(values[ok], alpha=self.alpha, n=len({self.loso_[g]["subject"] for g in groups}))
+        return prediction_limit(values[ok], alpha=alpha, n=len({self.loso_[g]["subject"] for g in groups}))
 
     def predict(self, X: np.ndarray) -> np.ndarray:
         """``pi_ref(x)`` at states X (n, 2), rad/s."""
@@ -433,6 +449,10 @@ class ReferenceModel:
             "phase_start_pct": self.curves_["phase_start_pct"],
             "loso_cycles": self.loso_cycles_.to_array(),
         }
+        kin_meta = None
+        if self.kinematic_ is not None:
+            kin_meta, kin_arrays = self.kinematic_.to_state()
+            arrays |= {f"kin_{k}": v for k, v in kin_arrays.items()}
         meta = {
             "format": FORMAT,
             "schema_version": SCHEMA_VERSION,
@@ -455,6 +475,7 @@ class ReferenceModel:
             "sigma2_ref": self.sigma2_ref_,
             "constraints": [c.to_json() for _, c in sorted(self.constraint_.items())],
             "calibration": {"loso": self.loso_} | self.calibration_.to_json(),
+            "kinematic": kin_meta,
             "diagnostics": self.diagnostics(),
             "cohort": self.cohort_,
             "files": self.files_,
@@ -514,6 +535,8 @@ class ReferenceModel:
         model.loso_cycles_ = CycleTable.from_array(arrays["loso_cycles"])
         model.curves_ = {"mean": arrays["curve_mean"], "sd": arrays["curve_sd"],
                          "phase_start_pct": arrays["phase_start_pct"]}
+        model.kinematic_ = (None if meta["kinematic"] is None
+                            else KinematicReference.from_state(meta["kinematic"], _prefixed(arrays, "kin_")))
         model.cohort_ = meta["cohort"]
         model.files_ = meta["files"]
         model.notes_ = meta["notes"]
@@ -521,6 +544,20 @@ class ReferenceModel:
         model.meta_ = meta
         model.n_phases_ = meta["n_phases"]
         return model
+
+
+def _kinematic_reference(step1: list[_Step1Result]) -> KinematicReference | None:
+    """The speed-matched kinematic reference of every accepted training cycle (None: no frame rate, or
+    fewer than 2 subjects with cycles)."""
+    parts = [(r.subject, r.cycles) for r in step1 if r.cycles is not None]
+    if len({s for s, _ in parts}) < 2:
+        return None
+    legs = sorted({(s, str(side)) for s, c in parts for side in c.side})
+    index = {g: i for i, g in enumerate(legs)}
+    return KinematicReference().fit(
+        np.concatenate([c.curves for _, c in parts]), np.concatenate([c.starts for _, c in parts]),
+        np.concatenate([c.cadence for _, c in parts]),
+        np.concatenate([[index[(s, str(side))] for side in c.side] for s, c in parts]).astype(int), legs)
 
 
 def smoothing_frames(smoothing_s: float, rate_hz: float | None) -> int:
@@ -576,7 +613,7 @@ def _array(arrays: dict, name: str, shape: tuple) -> np.ndarray:
     a = arrays[name]
     if a.ndim != len(shape) or any(want is not None and got != want for got, want in zip(a.shape, shape)):
         raise ModelFieldError(f"arrays/{name}.npy", f"shape {a.shape}, expected {shape}")
-    if not np.all(np.isfinite(a)) and name != "phase_start_pct":
+    if not np.all(np.isfinite(a)) and name not in ("phase_start_pct", "kin_starts"):
         raise ModelFieldError(f"arrays/{name}.npy", "holds NaN or infinite values")
     return a
 
@@ -657,9 +694,32 @@ def validate_state(meta: dict, arrays: dict[str, np.ndarray]) -> None:
             or not set(np.unique(table[:, 1]).astype(int)) <= set(range(1, k + 1))):
         raise ModelFieldError("arrays/loso_cycles.npy", "expected rows (group, phase, cycle, samples >= 1, "
                               "sum >= 0) for every leave-one-subject-out group")
+    _validate_kinematic(meta, arrays, k)
     for key in ("cohort", "files", "notes"):
         _get(meta, key)
     _number(meta, "cohort.rate_hz", positive=True, high=1e5, nullable=True)
+
+
+def _validate_kinematic(meta: dict, arrays: dict[str, np.ndarray], n_phases: int) -> None:
+    """The kinematic reference's state (``kinematic`` and ``arrays/kin_*``), or null."""
+    kin = _get(meta, "kinematic")
+    if kin is None:
+        return
+    _number(meta, "kinematic.alpha", low=1e-4, high=0.49)
+    legs = _get(meta, "kinematic.legs")
+    if (not isinstance(legs, list) or len({g[0] for g in legs if isinstance(g, list) and g}) < 2
+            or not all(isinstance(g, list) and len(g) == 2 and isinstance(g[0], str) and g[1] in ("left", "right")
+                       for g in legs)):
+        raise ModelFieldError("kinematic.legs", "expected [subject, side] pairs of at least 2 subjects")
+    curves = _array(arrays, "kin_curves", (None, None, 2))
+    n = curves.shape[0]
+    _array(arrays, "kin_starts", (n, n_phases))
+    cadence = _array(arrays, "kin_cadence", (n,))
+    leg = _array(arrays, "kin_leg", (n,))
+    if not np.all((cadence > 0) & (cadence < 1000)):
+        raise ModelFieldError("arrays/kin_cadence.npy", "expected cadences in steps per minute (0-1000)")
+    if n == 0 or not set(np.unique(leg).tolist()) == set(range(len(legs))):
+        raise ModelFieldError("arrays/kin_leg.npy", "expected a leg index 0.. of kinematic.legs for every cycle")
 
 
 class Partition(Protocol):
@@ -735,6 +795,27 @@ class _Step1Result:
     scatters: dict = field(default_factory=dict)
     identifiable: dict = field(default_factory=dict)
     rate_hz: float | None = None
+    cycles: "CycleSet | None" = None
+
+
+@dataclass(frozen=True, eq=False)
+class CycleSet:
+    """Every accepted cycle of one subject for the kinematic reference: curves (n, 101, 2) in degrees,
+    phase starts (n, K) in percent, cadence (n,) in steps per minute, side (n,)."""
+
+    curves: np.ndarray
+    starts: np.ndarray
+    cadence: np.ndarray
+    side: np.ndarray
+
+
+def cycle_set(samples: Samples) -> CycleSet | None:
+    """The cycles of ``samples`` as a :class:`CycleSet` (None without a frame rate: no cadence)."""
+    if samples.n == 0 or not samples.rate_hz:
+        return None
+    curves, starts = cycle_curves(samples)
+    ids, first, counts = np.unique(samples.cycle, return_index=True, return_counts=True)
+    return CycleSet(curves, starts, 120.0 * samples.rate_hz / counts, samples.side[first])
 
 
 @dataclass(frozen=True, eq=False)
@@ -802,6 +883,7 @@ class Step1Task:
             scatters=scatters,
             identifiable=identifiable,
             rate_hz=samples.rate_hz,
+            cycles=cycle_set(samples),
         )
 
 

@@ -254,3 +254,24 @@ def assign_phases(
                 phased.append(PhasedCycle(cycle, starts, tuple(rules)))
         out.append(cycle)
     return labels, out, phased
+
+
+#: Plain names of the phases of the named phase models (reports and label reasons).
+PHASE_NAMES = {
+    "table2": ("stance", "pre-swing to mid-swing", "mid-swing to heel strike"),
+    "contacts": ("stance", "swing"),
+}
+
+
+def phase_names(spec: str, n_phases: int) -> tuple[str, ...]:
+    """Plain names of the phases of the model's phase model.
+
+    ``table2`` and ``contacts`` have named phases; ``equal:K`` phases are named
+    by their share of the cycle (``"0-33 %"``); anything else ``"phase k"``.
+    """
+    if spec in PHASE_NAMES and len(PHASE_NAMES[spec]) == n_phases:
+        return PHASE_NAMES[spec]
+    if spec.startswith("equal:"):
+        edges = [round(100 * j / n_phases) for j in range(n_phases + 1)]
+        return tuple(f"{a}\u2013{b} % of the cycle" for a, b in zip(edges[:-1], edges[1:]))
+    return tuple(f"phase {k}" for k in range(1, n_phases + 1))

@@ -24,13 +24,16 @@ import numpy as np
 
 from gaitcli import __version__
 from gaitcli.apd import bootstrap_ci, cohort_policy_difference, template_difference
+from gaitcli.bands import KinematicDeviation, deviation_from_json, deviation_to_json
 from gaitcli.dataset import sha256_file
 from gaitcli.errors import GaitDataError
 from gaitcli.identifiability import phase_identifiability, speed_spread
-from gaitcli.model import ReferenceModel
+from gaitcli.labels import ALPHA_APD, findings, label_of
+from gaitcli.model import ReferenceModel, cycle_set
 from gaitcli.modelfile import jsonable
 from gaitcli.parallel import Backend, call, parallel_map
 from gaitcli.personal import PersonalReference, personal_reference  # issue #22
+from gaitcli.phases import phase_names
 from gaitcli.pipeline import LegCycles, Pipeline, cycles_table
 from gaitcli.samples import Samples, collect_samples, cycle_curves
 
@@ -275,9 +278,17 @@ FIELDS: dict[str, tuple[Callable[[Any], bool], str]] = {
     "version": (lambda v: isinstance(v, str), "the gaitcli version string"),
     # issue #22: optional (rows written before it load unchanged); checked by PersonalReference.from_json
     "personal": (lambda v: v is None or isinstance(v, dict), "the personal healthy reference object (or absent)"),
+    # issue #33: optional as a group (rows written before it load, their label being the APD's)
+    "apd_label": (lambda v: v in ("normal", "abnormal"), '"normal" or "abnormal" (the whole APD against threshold)'),
+    "label_reason": (lambda v: isinstance(v, str) and bool(v), "a non-empty string"),
+    "apd_phase_threshold": (lambda v: isinstance(v, list) and bool(v) and all(_is_positive(x) for x in v),
+                            "a list of positive numbers, one per phase"),
+    "kinematics": (lambda v: v is None or isinstance(v, dict), "the kinematic deviation object (or null)"),
 }
 #: Keys of :data:`FIELDS` a row may omit.
-OPTIONAL_FIELDS = frozenset({"personal"})
+OPTIONAL_FIELDS = frozenset({"personal", "apd_label", "label_reason", "apd_phase_threshold", "kinematics"})
+#: The keys of issue #33, present all together or not at all.
+LABEL_FIELDS = ("apd_label", "label_reason", "apd_phase_threshold", "kinematics")
 
 
 @dataclass(frozen=True, eq=False, kw_only=True)
@@ -329,6 +340,18 @@ class SubjectScore(ScoreRow):
     z : float
         ``(ln APD - mean) / sd`` of the matched healthy values.
     label : {"normal", "abnormal"}
+        The leg's label: abnormal when the APD of a phase or a kinematic
+        feature lies above its healthy limit (:mod:`gaitcli.labels`).
+    label_reason : str
+        Which indices, in plain words (or that all lie within their limits).
+    apd_label : {"normal", "abnormal"}
+        The paper's label: the whole APD against ``threshold``.
+    apd_phase_threshold : tuple of float
+        Per phase, the healthy limit of that phase's APD term at rate
+        ``ALPHA_APD / K`` (:meth:`ReferenceModel.phase_limits`).
+    kinematics : KinematicDeviation or None
+        The leg's joint-curve features against the healthy reference at its
+        cadence (:mod:`gaitcli.bands`); None when the model has none.
     threshold : float
         The healthy limit of this recording (:meth:`ReferenceModel.healthy_limit`).
     false_alarm_rate : float
@@ -375,6 +398,10 @@ class SubjectScore(ScoreRow):
     constraint_theta_deg: tuple[float, ...]
     constraint_ci_deg: tuple[float, ...]
     identifiable: tuple[bool, ...]
+    label_reason: str = ""
+    apd_label: str = ""
+    apd_phase_threshold: tuple[float, ...] = ()
+    kinematics: KinematicDeviation | None = None
     personal: PersonalReference | None = None
 
     def to_json(self) -> dict:
@@ -393,6 +420,10 @@ class SubjectScore(ScoreRow):
         }
         if self.personal is not None:
             out["personal"] = self.personal.to_json()
+        if self.apd_label:
+            out |= {"apd_label": self.apd_label, "label_reason": self.label_reason,
+                    "apd_phase_threshold": list(self.apd_phase_threshold),
+                    "kinematics": None if self.kinematics is None else deviation_to_json(self.kinematics)}
         return jsonable(out)
 
     @classmethod
@@ -418,10 +449,8 @@ class SubjectScore(ScoreRow):
         if not low <= row["apd"] <= high:
             raise GaitDataError(f"apd {row['apd']:.6g} lies outside its own interval [{low:.6g}, {high:.6g}]",
                                 file=file, where=where)
-        expected_label = "abnormal" if row["apd"] > row["threshold"] else "normal"
-        if row["label"] != expected_label:
-            raise GaitDataError(f"label {row['label']!r} contradicts apd {row['apd']:.6g} against threshold "
-                                f"{row['threshold']:.6g} (expected {expected_label!r})", file=file, where=where)
+        apd_label = "abnormal" if row["apd"] > row["threshold"] else "normal"
+        kinematics = _check_label(row, apd_label, k, file, where)
         gait = _gait_from_json(row, k, file, line)
         personal = _personal_from_json(row, k, file, line)
         return cls(
@@ -435,10 +464,49 @@ class SubjectScore(ScoreRow):
             baselines={k: float(v) for k, v in row["baselines"].items()},
             constraint_theta_deg=tuple(float(v) for v in row["constraint_theta_deg"]),
             constraint_ci_deg=tuple(float(v) for v in row["constraint_ci_deg"]),
-            identifiable=tuple(row["identifiable"]),
-            files=tuple(row["files"]), file_sha256=tuple(row["file_sha256"]), pipeline=row["pipeline"], gait=gait,
+            identifiable=tuple(row["identifiable"]), label_reason=row.get("label_reason", ""),
+            apd_label=row.get("apd_label", ""), apd_phase_threshold=tuple(row.get("apd_phase_threshold", ())),
+            kinematics=kinematics, files=tuple(row["files"]), file_sha256=tuple(row["file_sha256"]), pipeline=row["pipeline"], gait=gait,
             model_sha256=row["model_sha256"], version=row["version"], personal=personal,
         )
+
+
+def _check_label(row: dict, apd_label: str, n_phases: int, file: str, where: str) -> KinematicDeviation | None:
+    """The labels of a score row follow from its numbers; returns its kinematic deviation.
+
+    A row written before issue #33 (no ``apd_label``) is labelled by the whole
+    APD; a newer one carries every key of :data:`LABEL_FIELDS`, ``apd_label``
+    follows from the whole APD and ``label`` from the per-phase terms and the
+    kinematic features (:func:`gaitcli.labels.findings`).
+    """
+    present = [key for key in LABEL_FIELDS if key in row]
+    if not present:
+        if row["label"] != apd_label:
+            raise GaitDataError(f"label {row['label']!r} contradicts apd {row['apd']:.6g} against threshold "
+                                f"{row['threshold']:.6g} (expected {apd_label!r})", file=file, where=where)
+        return None
+    if len(present) != len(LABEL_FIELDS):
+        missing = next(key for key in LABEL_FIELDS if key not in row)
+        raise GaitDataError(f"no key {missing!r} beside {present[0]!r}; expected the score of gait score "
+                            "--format json", file=file, where=where)
+    if row["apd_label"] != apd_label:
+        raise GaitDataError(f"apd_label {row['apd_label']!r} contradicts apd {row['apd']:.6g} against threshold "
+                            f"{row['threshold']:.6g} (expected {apd_label!r})", file=file, where=where)
+    if len(row["apd_phase_threshold"]) != n_phases:
+        raise GaitDataError(f"{len(row['apd_phase_threshold'])} apd_phase_threshold values for {n_phases} phases; "
+                            "expected one per phase", file=file, where=where)
+    kinematics = None
+    if row["kinematics"] is not None:
+        try:
+            kinematics = deviation_from_json(row["kinematics"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise GaitDataError(f"kinematics malformed ({type(exc).__name__}: {exc}); expected the output of "
+                                "gait score", file=file, where=f"{where}: kinematics") from None
+    label, _ = label_of(findings(row["apd_phase"], row["apd_phase_threshold"], row["phases"], kinematics))
+    if row["label"] != label:
+        raise GaitDataError(f"label {row['label']!r} contradicts the per-phase APD limits and the kinematic "
+                            f"features (expected {label!r})", file=file, where=where)
+    return kinematics
 
 
 def _personal_from_json(row: dict, n_phases: int, file: str, line: int) -> PersonalReference | None:
@@ -610,13 +678,19 @@ def score_subject(model: ReferenceModel, samples: Samples, *, subject: str, side
                                    window=window) for k, m in ((k, scored.phase == k) for k in apd.phases)]
     baselines = {"linear": template_difference(scored, model.linear_.predict, sigma2, window).value,
                  "rbf": template_difference(scored, model.rbf_.predict, sigma2, window).value}
+    phase_limits = model.phase_limits(scored, ALPHA_APD / len(apd.phases))
+    kinematics = kinematic_deviation(model, samples)
+    label, reason = label_of(findings(apd.phase_values, [lim.threshold for lim in phase_limits], apd.phases,
+                                      kinematics, phase_names(model.pipeline.phase_spec, model.n_phases_)))
     if gait is None:
         curves, starts = cycle_curves(kept, CURVE_POINTS)
         gait = GaitSummary(np.round(curves, CURVE_DECIMALS), starts, (), (), "right" if side == "left" else "left",
                            apd.n_cycles, apd.n_cycles, ())
     return SubjectScore(
         subject=subject, side=side, group=group, n_cycles=apd.n_cycles, n_samples=apd.n_samples, apd=apd.value,
-        apd_ci=ci, apd_phase=apd.phase_values, phases=apd.phases, z=limit.z(apd.value), label=limit.label(apd.value),
+        apd_ci=ci, apd_phase=apd.phase_values, phases=apd.phases, z=limit.z(apd.value), label=label,
+        label_reason=reason, apd_label=limit.label(apd.value),
+        apd_phase_threshold=tuple(lim.threshold for lim in phase_limits), kinematics=kinematics,
         threshold=limit.threshold, false_alarm_rate=limit.alpha, false_alarm_interval=limit.fa_interval,
         limit_subjects=limit.n, cycles_outside_reference=sum(model.cycles_outside(interior)), baselines=baselines,
         constraint_theta_deg=tuple(model.constraint_[k].theta_deg for k in apd.phases),
@@ -627,6 +701,19 @@ def score_subject(model: ReferenceModel, samples: Samples, *, subject: str, side
                                                                  np.asarray(model.curves_["mean"]), rate_hz,
                                                                  basis=model.policy_.basis_)[0],
     )
+
+
+def kinematic_deviation(model: ReferenceModel, samples: Samples) -> KinematicDeviation | None:
+    """The leg's joint curves against the model's healthy reference at its cadence (:mod:`gaitcli.bands`).
+
+    Every accepted cycle counts, also those outside the training speeds: the
+    reference is evaluated at the leg's own cadence.  None when the model has
+    no kinematic reference or the recordings share no frame rate.
+    """
+    cycles = cycle_set(samples)
+    if model.kinematic_ is None or cycles is None:
+        return None
+    return model.kinematic_.deviation(cycles.curves, cycles.starts, cycles.cadence)
 
 
 def assessment_problem(model: ReferenceModel, samples: Samples,

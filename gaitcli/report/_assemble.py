@@ -18,6 +18,7 @@ from gaitcli import __version__
 from gaitcli.dataset import sha256_file
 from gaitcli.errors import GaitUsageError
 from gaitcli.calibration import limit_factor
+from gaitcli.phases import phase_names
 from gaitcli.report import _words
 from gaitcli.report._content import (
     Assessment, FileRecord, HealthyBand, ModelInfo, PhaseResult, Report, SubjectSection,
@@ -29,7 +30,7 @@ def model_info(model, model_path: str | Path) -> ModelInfo:
     """The model's provenance, healthy bands and reference curves."""
     meta = model.meta_
     spec = model.pipeline.phase_spec
-    names = _words.phase_names(spec, model.n_phases_)
+    names = phase_names(spec, model.n_phases_)
     cal = model.calibration_
     factor = limit_factor(cal.n, cal.alpha)
     bands = tuple(

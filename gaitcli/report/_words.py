@@ -1,4 +1,4 @@
-"""Plain-language pieces of the report: number formats, phase names and the headline sentences.
+"""Plain-language pieces of the report: number formats and the headline sentences.
 
 Every output format (HTML, Markdown, JSON summaries) takes its wording and its
 printed numbers from here, so they always agree.
@@ -8,12 +8,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-
-#: Names of the paper's three phases (Sec. 3.3, Table II) and of the contact phases.
-PHASE_NAMES = {
-    "table2": ("stance", "pre-swing to mid-swing", "mid-swing to heel strike"),
-    "contacts": ("stance", "swing"),
-}
 
 APD_EXPLANATION = (
     "The approximate policy difference (APD, Lin, Howard & Vijayakumar 2014, Eq. 11) compares how this "
@@ -92,20 +86,6 @@ def sentence(text: str) -> str:
         return text
     text = text[0].upper() + text[1:]
     return text if text.endswith((".", "!", "?")) else text + "."
-
-
-def phase_names(spec: str, n_phases: int) -> tuple[str, ...]:
-    """Plain names of the phases of the model's phase model.
-
-    ``table2`` and ``contacts`` have named phases; ``equal:K`` phases are named
-    by their share of the cycle (``"0-33 %"``); anything else ``"phase k"``.
-    """
-    if spec in PHASE_NAMES and len(PHASE_NAMES[spec]) == n_phases:
-        return PHASE_NAMES[spec]
-    if spec.startswith("equal:"):
-        edges = [round(100 * j / n_phases) for j in range(n_phases + 1)]
-        return tuple(f"{a}\u2013{b} % of the cycle" for a, b in zip(edges[:-1], edges[1:]))
-    return tuple(f"phase {k}" for k in range(1, n_phases + 1))
 
 
 def _above_limit(p) -> bool:

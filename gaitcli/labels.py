@@ -1,0 +1,99 @@
+"""One label per leg, with its reason: the APD of each phase and the speed-matched joint curves (issue #33).
+
+A leg is ``abnormal`` when any of its indices lies above its healthy limit:
+
+* the APD term of each phase (Eq. 11 split by phase, ``APD = sum_k (N_k/N)
+  APD_k``) against that phase's own healthy distribution
+  (:meth:`gaitcli.model.ReferenceModel.phase_limits`), each at rate
+  ``ALPHA_APD / K``;
+* each kinematic feature (mean angle of each phase, excursion, per joint)
+  against the healthy reference at the leg's own cadence
+  (:mod:`gaitcli.bands`), the family at rate :data:`gaitcli.bands.ALPHA_KINEMATIC`.
+
+By Bonferroni the combined false-alarm rate is at most the sum of the two
+families' rates (5 %); the APD of the whole cycle keeps its own label
+(``apd_label``) as the paper defines it.  The reason names the index furthest
+above its limit first, in plain words with its size in degrees or as a ratio.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from gaitcli.bands import KinematicDeviation
+
+#: The per-phase APD family's false-alarm rate.
+ALPHA_APD = 0.025
+
+
+@dataclass(frozen=True)
+class Finding:
+    """One index above its healthy limit.
+
+    Attributes
+    ----------
+    index : str
+        ``"apd phase k"`` or a kinematic feature name (``"knee phase 2"``).
+    severity : float
+        How far above the limit: APD / limit, or |z| / limit.
+    text : str
+        Plain words, e.g. ``"knee flexion in pre-swing to mid-swing 18 deg below healthy at 112 steps/min"``.
+    """
+
+    index: str
+    severity: float
+    text: str
+
+
+def _feature_text(name: str, deviation: float, cadence: float, phase_names: tuple[str, ...]) -> str:
+    joint, what = name.split(" ", 1)
+    size = f"{abs(deviation):.0f} deg"
+    at = f"at {cadence:.0f} steps/min"
+    if what == "excursion":
+        return f"{joint} flexion excursion {size} {'larger' if deviation > 0 else 'smaller'} than healthy {at}"
+    k = int(what.split()[1])
+    where = phase_names[k - 1] if k <= len(phase_names) else what
+    return f"{joint} flexion in {where} {size} {'above' if deviation > 0 else 'below'} healthy {at}"
+
+
+def findings(apd_phase, phase_thresholds, phases, kinematic: KinematicDeviation | None,
+             phase_names: tuple[str, ...] = ()) -> list[Finding]:
+    """Every index above its healthy limit, most severe first.
+
+    Parameters
+    ----------
+    apd_phase, phase_thresholds : sequence of float
+        Per phase: the APD term and its healthy limit.
+    phases : sequence of int
+    kinematic : KinematicDeviation or None
+        None when the model has no kinematic reference.
+    phase_names : tuple of str
+        Plain names of the phases (:func:`gaitcli.phases.phase_names`).
+
+    Examples
+    --------
+    >>> [f.text for f in findings([0.1, 0.9], [0.2, 0.3], [1, 2], None, ("stance", "swing"))]
+    ['APD in swing 3.0 times its healthy limit']
+    """
+    out = []
+    for k, value, limit in zip(phases, apd_phase, phase_thresholds):
+        if value > limit:
+            where = phase_names[k - 1] if k <= len(phase_names) else f"phase {k}"
+            out.append(Finding(f"apd phase {k}", value / limit, f"APD in {where} {value / limit:.1f} times its "
+                                                                "healthy limit"))
+    if kinematic is not None:
+        for j in np.flatnonzero(kinematic.flagged):
+            out.append(Finding(kinematic.names[j], abs(float(kinematic.z[j])) / kinematic.limit,
+                               _feature_text(kinematic.names[j], float(kinematic.deviation_deg[j]),
+                                             kinematic.cadence_spm, phase_names)))
+    return sorted(out, key=lambda f: -f.severity)
+
+
+def label_of(found: list[Finding]) -> tuple[str, str]:
+    """``(label, reason)`` from :func:`findings`."""
+    if not found:
+        return "normal", "every index within its healthy limit (the APD of each phase, the hip and knee curves at " \
+                         "this cadence)"
+    return "abnormal", "; ".join(f.text for f in found)
