@@ -62,6 +62,8 @@ from gaitcli.learning import Step1Options
 from gaitcli.model import ReferenceModel
 from gaitcli.pipeline import Pipeline
 from gaitcli.samples import Samples, collect_samples
+from gaitcli.bands import KinematicReference
+from gaitcli.model import cycle_set
 from gaitcli.scoring import assessment_problem, score_subject
 from gaitcli.sim_patterns import Pattern
 from gaitcli.simulate import (
@@ -248,6 +250,9 @@ def run_reference(ref_policy: str, seed: int, quick: bool, smoothing_s: float = 
                         np.concatenate([p.interior_mask() for p in parts]), parts[0].rate_hz)
         log(f"reference simulated ({S_ref.n_cycles()} cycles)")
         model = ReferenceModel(step1=Step1Options(**cfg["step1"]), side="left", smoothing_s=smoothing_s).fit(S_ref)
+        kin = model.kinematic_  # the same training cycles as one cohort mean: the plain template of clinics
+        template = KinematicReference(speed_matched=False).fit(kin.curves_, kin.starts_, kin.cadence_, kin.leg_,
+                                                               kin.legs_)
         paper = paper_reference(model, S_ref) if with_paper else None
         paper_thr = paper.threshold if with_paper else float("nan")
         log(f"trained; cohort constraints (deg) {[round(c.theta_deg, 1) for c in model.constraint_.values()]}")
@@ -299,7 +304,11 @@ def run_reference(ref_policy: str, seed: int, quick: bool, smoothing_s: float = 
                     rows.append(row)
                     continue
                 r = score_subject(model, S, subject=leg["subject"], side=leg["side"], n_boot=cfg["n_boot"])
-                row.update(valid_apd=r.apd, valid_thr=r.threshold, valid_label=r.label,
+                cyc = cycle_set(S)
+                row.update(combined_label=r.label, kinematic_abnormal=bool(r.kinematics.flagged.any()),
+                           template_abnormal=bool(template.deviation(cyc.curves, cyc.starts, cyc.cadence)
+                                                  .flagged.any()))
+                row.update(valid_apd=r.apd, valid_thr=r.threshold, valid_label=r.apd_label,
                            outside=r.cycles_outside_reference,
                            ci=list(r.constraint_ci_deg), ident=list(r.identifiable),
                            linear=r.baselines["linear"], rbf=r.baselines["rbf"], fa_interval=list(r.false_alarm_interval))
@@ -312,9 +321,19 @@ def run_reference(ref_policy: str, seed: int, quick: bool, smoothing_s: float = 
 
 
 # ----------------------------------------------------------------------------- summary
+#: Labels compared: the paper's Algorithm 2 (with --paper), the whole APD of gait score, its combined label
+#: (per-phase APD and speed-matched kinematics, issue #33), the kinematic features alone, and the same features
+#: against one cohort mean (a plain template).
+METHODS = ("paper", "valid", "combined", "kinematic", "template")
+
+
 def _abnormal(r: dict, method: str) -> bool:
     if method == "valid":
         return r["valid_label"] == "abnormal"
+    if method == "combined":
+        return r["combined_label"] == "abnormal"
+    if method in ("kinematic", "template"):
+        return r[f"{method}_abnormal"]
     return r["paper_apd"] > r["paper_thr"]
 
 
@@ -323,7 +342,7 @@ def summarise(res: dict) -> list[dict]:
     for case in ("a", "b"):
         rows = [r for r in res["rows"] if r["case"] == case]
         ok = [r for r in rows if not r.get("missing")]
-        methods = ("valid",) if all(np.isnan(r.get("paper_apd", np.nan)) for r in ok) else ("paper", "valid")
+        methods = METHODS[1:] if all(np.isnan(r.get("paper_apd", np.nan)) for r in ok) else METHODS
         for method in methods:
             na = [r for r in ok if r.get("valid_label") == "not assessable"]
             scored = [r for r in ok if r not in na]
@@ -339,7 +358,8 @@ def summarise(res: dict) -> list[dict]:
                             not_assessable=len(na), na_healthy=sum(not r["pathological"] for r in na),
                             na_patho=sum(r["pathological"] and not r["task_only"] for r in na),
                             missing=len(rows) - len(ok),
-                            auc_apd=auc([r[f"{method}_apd"] for r in h], [r[f"{method}_apd"] for r in p]),
+                            auc_apd=(auc([r[f"{method}_apd"] for r in h], [r[f"{method}_apd"] for r in p])
+                                     if method in ("paper", "valid") else float("nan")),
                             auc_linear=auc([r["linear"] for r in h], [r["linear"] for r in p]),
                             auc_rbf=auc([r["rbf"] for r in h], [r["rbf"] for r in p])))
     return out
@@ -357,6 +377,7 @@ def by_group(res: dict) -> list[dict]:
                 if sel:
                     out.append(dict(ref=res["ref"], case=case, group=g, pathological=kind, n=len(sel),
                                     abnormal=sum(_abnormal(r, "valid") for r in sel),
+                                    combined=sum(_abnormal(r, "combined") for r in sel),
                                     apd=float(np.median([r["valid_apd"] for r in sel]))))
     return out
 
@@ -376,10 +397,12 @@ def table(summary: list[dict]) -> str:
 
 
 def group_table(groups: list[dict]) -> str:
-    lines = ["| reference | case | group | legs | labelled abnormal | median APD |", "|---|---|---|---|---|---|"]
+    lines = ["| reference | case | group | legs | APD label abnormal | combined label abnormal | median APD |",
+             "|---|---|---|---|---|---|---|"]
     for g in groups:
         kind = g["group"] if g["pathological"] or g["group"] == "healthy" else f"{g['group']} (healthy leg)"
-        lines.append(f"| {g['ref']} | {g['case']} | {kind} | {g['n']} | {g['abnormal']} | {g['apd']:.3g} |")
+        lines.append(f"| {g['ref']} | {g['case']} | {kind} | {g['n']} | {g['abnormal']} | {g['combined']} | "
+                     f"{g['apd']:.3g} |")
     return "\n".join(lines)
 
 

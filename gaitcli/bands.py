@@ -195,6 +195,9 @@ class KinematicReference:
     ----------
     alpha : float, default=ALPHA_KINEMATIC
         False-alarm rate of the feature family.
+    speed_matched : bool, default=True
+        False: one cohort mean for every cadence (the plain template that
+        clinics use, for comparison: it turns speed into deviation).
 
     Attributes
     ----------
@@ -207,8 +210,9 @@ class KinematicReference:
     legs_ : list of (subject, side)
     """
 
-    def __init__(self, alpha: float = ALPHA_KINEMATIC):
+    def __init__(self, alpha: float = ALPHA_KINEMATIC, speed_matched: bool = True):
         self.alpha = alpha
+        self.speed_matched = speed_matched
 
     def fit(self, curves: np.ndarray, starts_pct: np.ndarray, cadence_spm: np.ndarray, leg: np.ndarray,
             legs: list[tuple[str, str]]) -> "KinematicReference":
@@ -253,7 +257,7 @@ class KinematicReference:
         w = self._weights(rows)
         c = self.cadence_[rows]
         mean = np.sum(w * c) / np.sum(w)
-        slope = np.sqrt(np.sum(w * (c - mean) ** 2) / np.sum(w)) >= MIN_CADENCE_SD
+        slope = self.speed_matched and np.sqrt(np.sum(w * (c - mean) ** 2) / np.sum(w)) >= MIN_CADENCE_SD
         return _Line.fit(c, Y[rows], w, slope)
 
     def matched(self, cadence_spm: float, n_cycles: int, *, exclude: str | None = None) -> MatchedBand:
@@ -313,12 +317,12 @@ class KinematicReference:
 
     # ------------------------------------------------------------ state
     def to_state(self) -> tuple[dict, dict[str, np.ndarray]]:
-        return ({"alpha": self.alpha, "legs": [list(g) for g in self.legs_]},
+        return ({"alpha": self.alpha, "speed_matched": self.speed_matched, "legs": [list(g) for g in self.legs_]},
                 {"curves": self.curves_, "starts": self.starts_, "cadence": self.cadence_, "leg": self.leg_})
 
     @classmethod
     def from_state(cls, meta: dict, arrays: dict[str, np.ndarray]) -> "KinematicReference":
-        return cls(alpha=float(meta["alpha"])).fit(arrays["curves"], arrays["starts"], arrays["cadence"],
+        return cls(alpha=float(meta["alpha"]), speed_matched=bool(meta["speed_matched"])).fit(arrays["curves"], arrays["starts"], arrays["cadence"],
                                                    arrays["leg"], [tuple(g) for g in meta["legs"]])
 
 

@@ -2,6 +2,8 @@
 
 A leg is ``abnormal`` when any of its indices lies above its healthy limit:
 
+* the APD of the whole cycle against the limit of a recording like it
+  (the paper's index and its own label, ``apd_label``, at 5 %);
 * the APD term of each phase (Eq. 11 split by phase, ``APD = sum_k (N_k/N)
   APD_k``) against that phase's own healthy distribution
   (:meth:`gaitcli.model.ReferenceModel.phase_limits`), each at rate
@@ -10,10 +12,12 @@ A leg is ``abnormal`` when any of its indices lies above its healthy limit:
   against the healthy reference at the leg's own cadence
   (:mod:`gaitcli.bands`), the family at rate :data:`gaitcli.bands.ALPHA_KINEMATIC`.
 
-By Bonferroni the combined false-alarm rate is at most the sum of the two
-families' rates (5 %); the APD of the whole cycle keeps its own label
-(``apd_label``) as the paper defines it.  The reason names the index furthest
-above its limit first, in plain words with its size in degrees or as a ratio.
+By Bonferroni the combined false-alarm rate is at most the sum of the three
+rates, :data:`NOMINAL_BOUND` (10 %); Bonferroni is loose for correlated
+indices, and the rate measured on healthy legs scored leave-one-subject-out
+is far lower (``benchmarks/real_deviations.py``, ``benchmarks/clinical_validity.py``).
+The reason names the index furthest above its limit first, in plain words
+with its size in degrees or as a ratio.
 """
 
 from __future__ import annotations
@@ -22,10 +26,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gaitcli.bands import KinematicDeviation
+from gaitcli.bands import ALPHA_KINEMATIC, KinematicDeviation
+from gaitcli.calibration import ALPHA
 
 #: The per-phase APD family's false-alarm rate.
 ALPHA_APD = 0.025
+#: Upper bound of the combined label's false-alarm rate: whole APD + phases + kinematic features.
+NOMINAL_BOUND = ALPHA + ALPHA_APD + ALPHA_KINEMATIC
 
 
 @dataclass(frozen=True)
@@ -58,12 +65,14 @@ def _feature_text(name: str, deviation: float, cadence: float, phase_names: tupl
     return f"{joint} flexion in {where} {size} {'above' if deviation > 0 else 'below'} healthy {at}"
 
 
-def findings(apd_phase, phase_thresholds, phases, kinematic: KinematicDeviation | None,
-             phase_names: tuple[str, ...] = ()) -> list[Finding]:
+def findings(apd: float, threshold: float, apd_phase, phase_thresholds, phases,
+             kinematic: KinematicDeviation | None, phase_names: tuple[str, ...] = ()) -> list[Finding]:
     """Every index above its healthy limit, most severe first.
 
     Parameters
     ----------
+    apd, threshold : float
+        The whole APD and its healthy limit.
     apd_phase, phase_thresholds : sequence of float
         Per phase: the APD term and its healthy limit.
     phases : sequence of int
@@ -74,10 +83,11 @@ def findings(apd_phase, phase_thresholds, phases, kinematic: KinematicDeviation 
 
     Examples
     --------
-    >>> [f.text for f in findings([0.1, 0.9], [0.2, 0.3], [1, 2], None, ("stance", "swing"))]
+    >>> [f.text for f in findings(0.5, 1.0, [0.1, 0.9], [0.2, 0.3], [1, 2], None, ("stance", "swing"))]
     ['APD in swing 3.0 times its healthy limit']
     """
-    out = []
+    out = [Finding("apd", apd / threshold, f"APD {apd / threshold:.1f} times its healthy limit")] if apd > threshold \
+        else []
     for k, value, limit in zip(phases, apd_phase, phase_thresholds):
         if value > limit:
             where = phase_names[k - 1] if k <= len(phase_names) else f"phase {k}"
@@ -94,6 +104,6 @@ def findings(apd_phase, phase_thresholds, phases, kinematic: KinematicDeviation 
 def label_of(found: list[Finding]) -> tuple[str, str]:
     """``(label, reason)`` from :func:`findings`."""
     if not found:
-        return "normal", "every index within its healthy limit (the APD of each phase, the hip and knee curves at " \
-                         "this cadence)"
+        return "normal", "every index within its healthy limit (the APD, the APD of each phase, the hip and knee " \
+                         "curves at this cadence)"
     return "abnormal", "; ".join(f.text for f in found)

@@ -706,6 +706,8 @@ def _validate_kinematic(meta: dict, arrays: dict[str, np.ndarray], n_phases: int
     if kin is None:
         return
     _number(meta, "kinematic.alpha", low=1e-4, high=0.49)
+    if not isinstance(_get(meta, "kinematic.speed_matched"), bool):
+        raise ModelFieldError("kinematic.speed_matched", "expected true or false")
     legs = _get(meta, "kinematic.legs")
     if (not isinstance(legs, list) or len({g[0] for g in legs if isinstance(g, list) and g}) < 2
             or not all(isinstance(g, list) and len(g) == 2 and isinstance(g[0], str) and g[1] in ("left", "right")

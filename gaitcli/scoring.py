@@ -502,7 +502,8 @@ def _check_label(row: dict, apd_label: str, n_phases: int, file: str, where: str
         except (KeyError, TypeError, ValueError) as exc:
             raise GaitDataError(f"kinematics malformed ({type(exc).__name__}: {exc}); expected the output of "
                                 "gait score", file=file, where=f"{where}: kinematics") from None
-    label, _ = label_of(findings(row["apd_phase"], row["apd_phase_threshold"], row["phases"], kinematics))
+    label, _ = label_of(findings(row["apd"], row["threshold"], row["apd_phase"], row["apd_phase_threshold"],
+                                 row["phases"], kinematics))
     if row["label"] != label:
         raise GaitDataError(f"label {row['label']!r} contradicts the per-phase APD limits and the kinematic "
                             f"features (expected {label!r})", file=file, where=where)
@@ -680,8 +681,9 @@ def score_subject(model: ReferenceModel, samples: Samples, *, subject: str, side
                  "rbf": template_difference(scored, model.rbf_.predict, sigma2, window).value}
     phase_limits = model.phase_limits(scored, ALPHA_APD / len(apd.phases))
     kinematics = kinematic_deviation(model, samples)
-    label, reason = label_of(findings(apd.phase_values, [lim.threshold for lim in phase_limits], apd.phases,
-                                      kinematics, phase_names(model.pipeline.phase_spec, model.n_phases_)))
+    label, reason = label_of(findings(apd.value, limit.threshold, apd.phase_values,
+                                      [lim.threshold for lim in phase_limits], apd.phases, kinematics,
+                                      phase_names(model.pipeline.phase_spec, model.n_phases_)))
     if gait is None:
         curves, starts = cycle_curves(kept, CURVE_POINTS)
         gait = GaitSummary(np.round(curves, CURVE_DECIMALS), starts, (), (), "right" if side == "left" else "left",

@@ -69,7 +69,10 @@ def _assessment(row: SubjectScore, info: ModelInfo) -> Assessment:
         PhaseResult(k, band.name, float(v), band.z(float(v)), band)
         for k, v, band in zip(row.phases, row.apd_phase, info.bands)
     )
-    headline = _words.headline(label=row.label, apd_ci=row.apd_ci, threshold=row.threshold, phases=phases)
+    headline = _words.headline(label=row.apd_label or row.label, apd_ci=row.apd_ci, threshold=row.threshold,
+                               phases=phases)
+    if row.apd_label:
+        headline = _words.verdict(row.label, row.label_reason) + " " + headline
     if row.cycles_outside_reference:
         headline += " " + _words.OUTSIDE_SPEEDS.format(
             n=row.cycles_outside_reference, total=row.n_cycles + row.cycles_outside_reference, scored=row.n_cycles)

@@ -152,9 +152,13 @@ def curves(a: Assessment, info: ModelInfo, colour: str = SESSION_COLOURS[0]) -> 
     pct = np.linspace(0.0, 100.0, info.curve_mean.shape[0])
     mine = a.score.gait.curves
     own_starts = a.score.gait.mean_phase_starts()
+    kin = a.score.kinematics
+    band_label = (f"healthy at {kin.cadence_spm:.0f} steps/min \u00b1 SD" if kin is not None
+                  else "healthy mean \u00b1 SD")
     for j, (ax, name) in enumerate(zip(axes, ("Hip flexion", "Knee flexion"))):
-        m, s = info.curve_mean[:, j], info.curve_sd[:, j]
-        ax.fill_between(pct, m - s, m + s, color=BAND, label="healthy mean \u00b1 SD", linewidth=0)
+        m, s = (kin.band.mean[:, j], kin.band.sd[:, j]) if kin is not None else (info.curve_mean[:, j],
+                                                                                 info.curve_sd[:, j])
+        ax.fill_between(pct, m - s, m + s, color=BAND, label=band_label, linewidth=0)
         ax.plot(pct, m, color="#7F7F7F", linewidth=1.0)
         for c in mine[:, :, j]:
             ax.plot(pct, c, color=colour, linewidth=0.4, alpha=0.35)
@@ -176,8 +180,11 @@ def curves(a: Assessment, info: ModelInfo, colour: str = SESSION_COLOURS[0]) -> 
         _png(fig),
         f"Hip and knee flexion of {a.score.subject} {a.score.side} ({a.title})",
         f"Hip and knee flexion over the gait cycle: {mine.shape[0]} cycles of this person (thin lines), their mean "
-        "\u00b1 SD (coloured), over the healthy cohort's mean \u00b1 SD (grey). Dashed lines: where this person's "
-        "phases start (numbers above); dotted grey: the healthy cohort's phase starts.",
+        "\u00b1 SD (coloured), over "
+        + (f"what the healthy reference walks at this person's cadence, {kin.cadence_spm:.0f} steps/min, \u00b1 "
+           "the spread of a healthy leg about it (grey)" if kin is not None else "the healthy cohort's mean \u00b1 SD (grey)")
+        + ". Dashed lines: where this person's phases start (numbers above); dotted grey: the healthy cohort's "
+        "phase starts.",
     )
 
 

@@ -108,6 +108,18 @@ def _phase_apd(p) -> str:
             f"limit {num(p.band.high)}")
 
 
+def verdict(label: str, reason: str) -> str:
+    """The leg's label in plain words with its reason (:mod:`gaitcli.labels`), before the APD's own sentence.
+
+    >>> verdict("abnormal", "knee flexion excursion 20 deg smaller than healthy at 110 steps/min")
+    'Abnormal: knee flexion excursion 20 deg smaller than healthy at 110 steps/min. APD:'
+    """
+    if label == "abnormal":
+        return sentence(f"Abnormal: {reason}") + " APD:"
+    return "Normal: every index lies within its healthy limit (the APD of each phase; the hip and knee curves " \
+           "against healthy walking at this cadence). APD:"
+
+
 def headline(*, label: str, apd_ci: tuple[float, float], threshold: float, phases: Sequence) -> str:
     """The plain-words verdict of an assessment, from the numbers of the APD-per-phase bars.
 
