@@ -171,8 +171,10 @@ def main(argv=None) -> int:
                     else:
                         c[0] += lab[label]
                         c[1] += 1
+                kin = getattr(row, "kinematics", None)
                 records.append({"target": target, "split": split, "condition": name, "deviated_side": side,
                                 "leg": leg, "role": role, "labels": lab,
+                                "kin_z_max": None if kin is None else float(np.abs(kin.z).max()),
                                 "reason": getattr(row, "label_reason", "") or getattr(row, "reason", "")})
                 print(f"{target:7s} {name:15s} {leg:5s} {role:8s} "
                       + ("not assessable: " + row.reason[:60] if lab is None else

@@ -88,7 +88,13 @@ def plotted_bars():
 
 
 def check_headline(headline: str, figure: Figure) -> None:
-    """Assert that the headline names exactly the bold red phases, most above first, with the figure's numbers."""
+    """Assert that the headline names exactly the bold red phases, most above first, with the figure's numbers.
+
+    A headline of a row with the combined label (issue #33) starts with its verdict and reason, then
+    ``APD:`` and the APD's own sentence, which is checked here against the bars."""
+    if " APD: " in headline:
+        verdict, headline = headline.split(" APD: ", 1)
+        assert verdict.startswith(("Abnormal: ", "Normal: ")), verdict
     deviates = headline.startswith("Deviates from the healthy reference")
     assert deviates == (figure.overall.value > figure.threshold), (headline, figure.overall, figure.threshold)
     assert deviates or headline.startswith("Walks within the healthy range")

@@ -122,8 +122,11 @@ def test_report_headlines_match_the_plotted_bars(small_report):
     assert markdown_headlines(md) == heads
     for key, text in heads.items():
         check_headline(text, shown[key])
-    assert heads[("abnormal", "left")].startswith("Deviates from the healthy reference, most in phase ")
-    assert heads[("normal", "left")].startswith("Walks within the healthy range")
+    # the leg's verdict with its reason (issue #33), then the APD's own sentence
+    assert heads[("abnormal", "left")].startswith("Abnormal: ")
+    assert " APD: Deviates from the healthy reference, most in phase " in heads[("abnormal", "left")]
+    assert heads[("normal", "left")].startswith("Normal: every index lies within its healthy limit")
+    assert " APD: Walks within the healthy range" in heads[("normal", "left")]
     for text in (" ".join(lxml.html.fromstring(html).text_content().split()), " ".join(md.split())):
         assert "the headline names the phases above their own healthy range, most above first" in text
 

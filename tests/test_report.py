@@ -101,7 +101,11 @@ def test_html_headline_and_phase_numbers_match_the_scores(scored, html_two):
         for name, value in row["baselines"].items():
             assert _fields(head, f"baseline_{name}") == [num(value)]
         verdict = _text(head.xpath('.//p[@class="verdict"]')[0])
-        assert verdict.startswith("Walks within the healthy range" if row["label"] == "normal" else "Deviates")
+        # the leg's verdict and reason (issue #33), then the APD's own sentence
+        assert verdict.startswith("Normal: " if row["label"] == "normal" else "Abnormal: ")
+        apd_sentence = verdict.split(" APD: ", 1)[1]
+        assert apd_sentence.startswith("Walks within the healthy range" if row["apd_label"] == "normal"
+                                       else "Deviates")
         (phases,) = art.xpath('.//section[@data-section="phases"]')
         assert _fields(phases, "apd_phase") == [num(v) for v in row["apd_phase"]]
         assert _fields(phases, "name") == ["stance", "pre-swing to mid-swing", "mid-swing to heel strike"]
