@@ -64,7 +64,7 @@ from gaitcli.pipeline import Pipeline
 from gaitcli.samples import Samples, collect_samples
 from gaitcli.bands import KinematicReference
 from gaitcli.model import cycle_set
-from gaitcli.scoring import assessment_problem, score_subject
+from gaitcli.scoring import assessment_problem, kinematic_deviation, score_subject
 from gaitcli.sim_patterns import Pattern
 from gaitcli.simulate import (
     DESIGN,
@@ -299,15 +299,18 @@ def run_reference(ref_policy: str, seed: int, quick: bool, smoothing_s: float = 
                 row["n_cycles"] = S.n_cycles()
                 row["spread"] = speed_spread(S.cycle)
                 problem = assessment_problem(model, S)
-                if problem:
+                cyc = cycle_set(S)
+                kd = kinematic_deviation(model, S)
+                row.update(kinematic_abnormal=bool(kd.flagged.any()),
+                           template_abnormal=bool(template.deviation(cyc.curves, cyc.starts, cyc.cadence)
+                                                  .flagged.any()))
+                if problem:  # the APD cannot score it; the joint curves still give a label
                     row["valid_label"], row["reason"] = "not assessable", problem[0]
+                    row["combined_label"] = "abnormal" if row["kinematic_abnormal"] else "normal"
                     rows.append(row)
                     continue
                 r = score_subject(model, S, subject=leg["subject"], side=leg["side"], n_boot=cfg["n_boot"])
-                cyc = cycle_set(S)
-                row.update(combined_label=r.label, kinematic_abnormal=bool(r.kinematics.flagged.any()),
-                           template_abnormal=bool(template.deviation(cyc.curves, cyc.starts, cyc.cadence)
-                                                  .flagged.any()))
+                row["combined_label"] = r.label
                 row.update(valid_apd=r.apd, valid_thr=r.threshold, valid_label=r.apd_label,
                            outside=r.cycles_outside_reference,
                            ci=list(r.constraint_ci_deg), ident=list(r.identifiable),
@@ -344,7 +347,9 @@ def summarise(res: dict) -> list[dict]:
         ok = [r for r in rows if not r.get("missing")]
         methods = METHODS[1:] if all(np.isnan(r.get("paper_apd", np.nan)) for r in ok) else METHODS
         for method in methods:
-            na = [r for r in ok if r.get("valid_label") == "not assessable"]
+            # the APD's labels need an APD; the others label every leg with accepted cycles
+            na = [r for r in ok if (r.get("valid_label") == "not assessable" if method in ("paper", "valid")
+                                    else "combined_label" not in r)]
             scored = [r for r in ok if r not in na]
             h = [r for r in scored if not r["pathological"]]
             p = [r for r in scored if r["pathological"] and not r["task_only"]]
@@ -360,8 +365,9 @@ def summarise(res: dict) -> list[dict]:
                             missing=len(rows) - len(ok),
                             auc_apd=(auc([r[f"{method}_apd"] for r in h], [r[f"{method}_apd"] for r in p])
                                      if method in ("paper", "valid") else float("nan")),
-                            auc_linear=auc([r["linear"] for r in h], [r["linear"] for r in p]),
-                            auc_rbf=auc([r["rbf"] for r in h], [r["rbf"] for r in p])))
+                            auc_linear=auc([r["linear"] for r in h if "linear" in r],
+                                           [r["linear"] for r in p if "linear" in r]),
+                            auc_rbf=auc([r["rbf"] for r in h if "rbf" in r], [r["rbf"] for r in p if "rbf" in r])))
     return out
 
 

@@ -22,7 +22,9 @@ children).  The deviations and their severities (fixed before tuning):
 
 Each leg is counted by four labels: the paper's whole APD (``apd_label``), the APD of each phase
 against its own limit, the speed-matched kinematic features, and the combined ``label`` of
-``gait score``.  Controls: the unmodified legs and the other leg of every deviated trial.
+``gait score``; a leg the APD cannot assess (too few cycles, or speeds the reference never walked)
+counts under "kinematic" and "combined" with its kinematic label, and as not assessable under the
+APD's columns.  Controls: the unmodified legs and the other leg of every deviated trial.
 """
 
 from __future__ import annotations
@@ -112,8 +114,12 @@ class Deviated:
 
 
 def labels_of(row) -> dict[str, bool] | None:
+    """Each label of a scored leg; a leg the APD cannot assess has only its kinematic label (or none)."""
     if isinstance(row, NotAssessable):
-        return None
+        if not row.kinematic_label:
+            return None
+        return {"apd": None, "apd phases": None, "kinematic": row.kinematic_label == "abnormal",
+                "combined": row.kinematic_label == "abnormal"}
     kin = row.kinematics
     return {"apd": row.apd_label == "abnormal",
             "apd phases": any(v > t for v, t in zip(row.apd_phase, row.apd_phase_threshold)),
@@ -166,7 +172,7 @@ def main(argv=None) -> int:
                 key = (split, name if role == "deviated" else "controls", role)
                 for label in LABELS:
                     c = counts[key][label]
-                    if lab is None:
+                    if lab is None or lab[label] is None:
                         c[2] += 1
                     else:
                         c[0] += lab[label]
@@ -178,8 +184,9 @@ def main(argv=None) -> int:
                                 "reason": getattr(row, "label_reason", "") or getattr(row, "reason", "")})
                 print(f"{target:7s} {name:15s} {leg:5s} {role:8s} "
                       + ("not assessable: " + row.reason[:60] if lab is None else
-                         " ".join(f"{label}={'A' if lab[label] else 'n'}" for label in LABELS)
-                         + f"  {row.label_reason[:90]}"), flush=True)
+                         " ".join(f"{label}={'-' if lab[label] is None else 'A' if lab[label] else 'n'}"
+                                  for label in LABELS)
+                         + f"  {(getattr(row, 'label_reason', '') or row.kinematic_reason)[:90]}"), flush=True)
     print()
     print("Abnormal / scored legs (not assessable in brackets), per label; dev = development targets, "
           "held-out = acceptance targets")

@@ -865,7 +865,8 @@ def score(
         emit_scores([r.to_json() for r in results], fmt.value, out)
     for r in results:
         if r.label == "not assessable":
-            err.print(f"gait: subject {r.subject!r} {r.side}: not assessable: {r.reason}", markup=False)
+            curves = f" (joint curves: {r.kinematic_label}: {r.kinematic_reason})" if r.kinematic_label else ""
+            err.print(f"gait: subject {r.subject!r} {r.side}: not assessable: {r.reason}{curves}", markup=False)
     if failures:
         raise typer.Exit(1)
 
@@ -885,10 +886,22 @@ def emit_scores(rows: list[dict], fmt: str, out: str | None) -> None:
 
         flat = [{k: (";".join(map(str, v)) if isinstance(v, list) else json.dumps(v, sort_keys=True)
                      if isinstance(v, dict) else v)
-                 for k, v in r.items() if k not in ("baselines", "gait", "personal")}
-                | {f"baseline_{k}": v for k, v in r.get("baselines", {}).items()} for r in rows]
+                 for k, v in r.items() if k not in ("baselines", "gait", "personal", "kinematics")}
+                | {f"baseline_{k}": v for k, v in r.get("baselines", {}).items()}
+                | kinematic_columns(r.get("kinematics")) for r in rows]
         text = csv_text(pd.DataFrame(flat))
     write_text(text, out)
+
+
+def kinematic_columns(block: dict | None) -> dict:
+    """CSV columns of a row's kinematic features: each feature's deviation (deg) and z, and the limit on |z|."""
+    if not block:
+        return {}
+    out = {"kinematic_cadence_spm": block["cadence_spm"], "kinematic_limit": block["limit"]}
+    for name, value, expected, z in zip(block["names"], block["value"], block["expected"], block["z"]):
+        key = name.replace(" ", "_")
+        out |= {f"kin_{key}_dev_deg": value - expected, f"kin_{key}_z": z}
+    return out
 
 
 def print_score_table(results) -> None:
@@ -903,8 +916,9 @@ def print_score_table(results) -> None:
         table.add_column(col, no_wrap=True)
     for r in results:
         if r.label == "not assessable":
+            curves = f"; joint curves {r.kinematic_label}" if r.kinematic_label else ""
             table.add_row(r.subject, r.side, *((r.group,) if with_group else ()), str(r.n_cycles), "", "", "",
-                          f"not assessable: {r.reason}", "", "")
+                          f"not assessable: {r.reason}{curves}", "", "")
             continue
         table.add_row(
             r.subject, r.side, *((r.group,) if with_group else ()), str(r.n_cycles), f"{r.apd:.3g}",

@@ -93,17 +93,24 @@ def findings(apd: float, threshold: float, apd_phase, phase_thresholds, phases,
             where = phase_names[k - 1] if k <= len(phase_names) else f"phase {k}"
             out.append(Finding(f"apd phase {k}", value / limit, f"APD in {where} {value / limit:.1f} times its "
                                                                 "healthy limit"))
-    if kinematic is not None:
-        for j in np.flatnonzero(kinematic.flagged):
-            out.append(Finding(kinematic.names[j], abs(float(kinematic.z[j])) / kinematic.limit,
-                               _feature_text(kinematic.names[j], float(kinematic.deviation_deg[j]),
-                                             kinematic.cadence_spm, phase_names)))
+    return sorted(out + kinematic_findings(kinematic, phase_names), key=lambda f: -f.severity)
+
+
+def kinematic_findings(kinematic: KinematicDeviation | None, phase_names: tuple[str, ...] = ()) -> list[Finding]:
+    """The kinematic features above their healthy limit, most severe first (none without a deviation)."""
+    if kinematic is None:
+        return []
+    out = [Finding(kinematic.names[j], abs(float(kinematic.z[j])) / kinematic.limit,
+                   _feature_text(kinematic.names[j], float(kinematic.deviation_deg[j]), kinematic.cadence_spm,
+                                 phase_names))
+           for j in np.flatnonzero(kinematic.flagged)]
     return sorted(out, key=lambda f: -f.severity)
 
 
-def label_of(found: list[Finding]) -> tuple[str, str]:
-    """``(label, reason)`` from :func:`findings`."""
+def label_of(found: list[Finding], *, apd: bool = True) -> tuple[str, str]:
+    """``(label, reason)`` from :func:`findings` (``apd=False``: from :func:`kinematic_findings` alone)."""
     if not found:
-        return "normal", "every index within its healthy limit (the APD, the APD of each phase, the hip and knee " \
-                         "curves at this cadence)"
+        return "normal", ("every index within its healthy limit (the APD, the APD of each phase, the hip and knee "
+                          "curves at this cadence)" if apd else
+                          "the hip and knee curves lie within their healthy limits at this cadence")
     return "abnormal", "; ".join(f.text for f in found)

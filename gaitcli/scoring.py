@@ -28,7 +28,7 @@ from gaitcli.bands import KinematicDeviation, deviation_from_json, deviation_to_
 from gaitcli.dataset import sha256_file
 from gaitcli.errors import GaitDataError
 from gaitcli.identifiability import phase_identifiability, speed_spread
-from gaitcli.labels import ALPHA_APD, findings, label_of
+from gaitcli.labels import ALPHA_APD, findings, kinematic_findings, label_of
 from gaitcli.model import ReferenceModel, cycle_set
 from gaitcli.modelfile import jsonable
 from gaitcli.parallel import Backend, call, parallel_map
@@ -286,7 +286,8 @@ FIELDS: dict[str, tuple[Callable[[Any], bool], str]] = {
     "kinematics": (lambda v: v is None or isinstance(v, dict), "the kinematic deviation object (or null)"),
 }
 #: Keys of :data:`FIELDS` a row may omit.
-OPTIONAL_FIELDS = frozenset({"personal", "apd_label", "label_reason", "apd_phase_threshold", "kinematics"})
+OPTIONAL_FIELDS = frozenset({"personal", "apd_label", "label_reason", "apd_phase_threshold", "kinematics",
+                             "kinematic_label", "kinematic_reason"})
 #: The keys of issue #33, present all together or not at all.
 LABEL_FIELDS = ("apd_label", "label_reason", "apd_phase_threshold", "kinematics")
 
@@ -534,7 +535,13 @@ NOT_ASSESSABLE_FIELDS: dict[str, tuple[Callable[[Any], bool], str]] = {
     "label": (lambda v: v == NOT_ASSESSABLE, f'"{NOT_ASSESSABLE}"'),
     "reason": (lambda v: isinstance(v, str) and bool(v), "a non-empty string"),
     "advice": (lambda v: isinstance(v, str), "a string"),
+    # issue #33: optional (rows written before it, or legs without cycles or a kinematic reference)
+    "kinematic_label": (lambda v: v in ("normal", "abnormal"), '"normal" or "abnormal"'),
+    "kinematic_reason": (lambda v: isinstance(v, str) and bool(v), "a non-empty string"),
+    "kinematics": FIELDS["kinematics"],
 }
+#: The keys a not-assessable row carries when its joint curves could be compared (all or none).
+KINEMATIC_ONLY_FIELDS = ("kinematic_label", "kinematic_reason", "kinematics")
 
 
 @dataclass(frozen=True, eq=False, kw_only=True)
@@ -551,19 +558,32 @@ class NotAssessable(ScoreRow):
         Why no APD could be computed.
     advice : str
         What to record instead, in plain words.
+    kinematics : KinematicDeviation or None
+        The joint curves against the healthy reference at the leg's cadence
+        (:mod:`gaitcli.bands`), which needs only one accepted cycle; None
+        without accepted cycles or a kinematic reference in the model.
+    kinematic_label, kinematic_reason : str
+        The label those curves give alone, and why (``""`` without them).
     """
 
     reason: str
     advice: str
+    kinematics: KinematicDeviation | None = None
+    kinematic_label: str = ""
+    kinematic_reason: str = ""
     label = NOT_ASSESSABLE
 
     def to_json(self) -> dict:
-        return jsonable({
+        out = {
             "subject": self.subject, "side": self.side, "group": self.group, "label": self.label,
             "reason": self.reason, "advice": self.advice, "n_cycles": self.n_cycles, "files": list(self.files),
             "file_sha256": list(self.file_sha256), "pipeline": self.pipeline, "gait": self.gait.to_json(),
             "model_sha256": self.model_sha256, "version": self.version,
-        })
+        }
+        if self.kinematics is not None:
+            out |= {"kinematic_label": self.kinematic_label, "kinematic_reason": self.kinematic_reason,
+                    "kinematics": deviation_to_json(self.kinematics)}
+        return jsonable(out)
 
     @classmethod
     def from_json(cls, row: dict, *, file: str, line: int) -> "NotAssessable":
@@ -575,10 +595,34 @@ class NotAssessable(ScoreRow):
             raise GaitDataError(f"pipeline malformed ({exc}); expected the settings written by gait score",
                                 file=file, where=f"line {line}: pipeline") from None
         gait = _gait_from_json(row, n_phases, file, line)
+        kinematics = _kinematic_only(row, file, f"line {line}")
         return cls(subject=row["subject"], side=row["side"], group=row["group"], n_cycles=row["n_cycles"],
-                   reason=row["reason"], advice=row["advice"], files=tuple(row["files"]),
+                   reason=row["reason"], advice=row["advice"], kinematics=kinematics,
+                   kinematic_label=row.get("kinematic_label", ""), kinematic_reason=row.get("kinematic_reason", ""),
+                   files=tuple(row["files"]),
                    file_sha256=tuple(row["file_sha256"]), pipeline=row["pipeline"], gait=gait,
                    model_sha256=row["model_sha256"], version=row["version"])
+
+
+def _kinematic_only(row: dict, file: str, where: str) -> KinematicDeviation | None:
+    """The kinematic block of a not-assessable row, checked: all of :data:`KINEMATIC_ONLY_FIELDS` or none,
+    and a ``kinematic_label`` that follows from the features."""
+    present = [key for key in KINEMATIC_ONLY_FIELDS if key in row]
+    if not present:
+        return None
+    if len(present) != len(KINEMATIC_ONLY_FIELDS) or row["kinematics"] is None:
+        raise GaitDataError(f"{', '.join(present)} without the other keys of {', '.join(KINEMATIC_ONLY_FIELDS)}; "
+                            "expected the output of gait score", file=file, where=where)
+    try:
+        kinematics = deviation_from_json(row["kinematics"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise GaitDataError(f"kinematics malformed ({type(exc).__name__}: {exc}); expected the output of gait score",
+                            file=file, where=f"{where}: kinematics") from None
+    label, _ = label_of(kinematic_findings(kinematics), apd=False)
+    if row["kinematic_label"] != label:
+        raise GaitDataError(f"kinematic_label {row['kinematic_label']!r} contradicts the kinematic features "
+                            f"(expected {label!r})", file=file, where=where)
+    return kinematics
 
 
 def _check_fields(row, fields: dict, file: str, line: int) -> None:
@@ -793,9 +837,15 @@ class ScoreTask:
         return assessment_problem(self.model, samples, min_cycles)
 
     def not_assessable(self, reason: str, advice: str) -> "_Ready":
+        """The row of a leg the APD cannot score; its joint curves are still compared when it has cycles."""
         files = self.files
+        samples = collect_samples(self.legs)
+        kinematics = kinematic_deviation(self.model, samples) if samples.n else None
+        label, why = ("", "") if kinematics is None else label_of(kinematic_findings(
+            kinematics, phase_names(self.model.pipeline.phase_spec, self.model.n_phases_)), apd=False)
         row = NotAssessable(subject=self.subject, side=self.side, group=self.group,
                             n_cycles=sum(len(lc.accepted) for lc in self.legs), reason=reason, advice=advice,
+                            kinematics=kinematics, kinematic_label=label, kinematic_reason=why,
                             files=files, file_sha256=tuple(sha256_file(f) for f in files),
                             pipeline=self.model.pipeline.to_dict(), gait=self.gait(), model_sha256=self.model_sha256)
         return _Ready(row)

@@ -102,7 +102,8 @@ def report_dict(report: Report) -> dict:
             for s in report.sections
         ],
         "not_assessable": [{"subject": r.subject, "side": r.side, "group": r.group, "n_cycles": r.n_cycles,
-                            "reason": r.reason, "advice": r.advice, "files": list(r.files)}
+                            "reason": r.reason, "advice": r.advice, "files": list(r.files),
+                            "kinematic_label": r.kinematic_label or None, "kinematic_reason": r.kinematic_reason or None}
                            for r in report.not_assessable],
     }
 

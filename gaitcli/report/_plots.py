@@ -27,6 +27,7 @@ from gaitcli.report._content import Assessment, ModelInfo, SubjectSection  # noq
 #: Colour-blind-safe colours (Okabe-Ito): sessions in order, and the phases.
 SESSION_COLOURS = ("#0072B2", "#E69F00", "#009E73", "#CC79A7", "#56B4E9", "#D55E00", "#F0E442", "#000000")
 PHASE_COLOURS = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9")
+PHASE_LIMIT = "#6A3D9A"  # dotted per-phase limits of the label
 ABOVE = "#B2182B"
 BAND = "#D9D9D9"
 DPI = 110
@@ -88,7 +89,8 @@ def phase_bars(section: SubjectSection, info: ModelInfo) -> Plot:
     n = len(assessments)
     width = 0.7 / n
     values = [[*(p.apd for p in a.phases), a.score.apd] for a in assessments]
-    everything = [v for row in values for v in row] + [x for b in bands for x in (*b.values, b.low, b.high)]
+    everything = ([v for row in values for v in row] + [x for b in bands for x in (*b.values, b.low, b.high)]
+                  + [t for a in assessments for t in a.score.apd_phase_threshold])
     finite = [v for v in everything if np.isfinite(v) and v > 0]
     bottom = min(finite) / 3.0
     for i, band in enumerate(bands):
@@ -104,6 +106,9 @@ def phase_bars(section: SubjectSection, info: ModelInfo) -> Plot:
         # the label's limit is the recording's own (matched to its cycles and speed), drawn over its overall bar
         ax.hlines(a.score.threshold, x[-1] - width / 2, x[-1] + width / 2, colors=ABOVE, linestyles="--", zorder=3,
                   label="healthy limit of the recording" if j == 0 else None)
+        if a.score.apd_phase_threshold:  # each phase's own limit, which the label uses (gaitcli.labels)
+            ax.hlines(a.score.apd_phase_threshold, x[:-1] - width / 2, x[:-1] + width / 2, colors=PHASE_LIMIT,
+                      linestyles=":", zorder=3, label="phase limit of the label" if j == 0 else None)
         limits = [band.high if np.isfinite(band.sd_log) else np.inf for band in bands[:-1]] + [a.score.threshold]
         for xi, v, limit in zip(x, row, limits):
             above = v > limit
@@ -121,7 +126,8 @@ def phase_bars(section: SubjectSection, info: ModelInfo) -> Plot:
         f"APD per phase of {section.subject} {section.side}",
         "APD of each phase of the gait cycle and overall (bars) against the range of healthy people (grey: "
         "mean \u00b1 2 SD on a log scale of the leave-one-subject-out scores of the training cohort, ticks: each "
-        "healthy person). Values in bold red lie above the healthy range.",
+        "healthy person). Values in bold red lie above the healthy range. Red dashes: the healthy limit of a "
+        "recording like this one (the APD's label); dotted: each phase's own limit, which the leg's label uses.",
     )
 
 

@@ -53,9 +53,12 @@ def summary(report: Report) -> Table:
 def not_assessable(report: Report) -> Table:
     """The subjects and sides that could not be scored: why, and what to record instead."""
     rows = tuple((r.subject, r.side, r.group or "\u2013", str(r.n_cycles), _words.sentence(r.reason),
-                  _words.sentence(r.advice)) for r in report.not_assessable)
-    return Table(("Subject", "Side", "Session", "Accepted cycles", "Why no score", "What to record instead"), rows,
-                 ("subject", "side", "group", "n_cycles", "reason", "advice"))
+                  _words.sentence(r.advice),
+                  _words.sentence(f"{r.kinematic_label}: {r.kinematic_reason}") if r.kinematic_label else "\u2013")
+                 for r in report.not_assessable)
+    return Table(("Subject", "Side", "Session", "Accepted cycles", "Why no score", "What to record instead",
+                  "Joint curves at this cadence"), rows,
+                 ("subject", "side", "group", "n_cycles", "reason", "advice", "kinematic_label"))
 
 
 def scores(a: Assessment) -> Table:
