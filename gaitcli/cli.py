@@ -325,7 +325,7 @@ def checked_model(path: Path) -> Path:
     return path
 
 
-Inputs = Annotated[Optional[list[Path]], typer.Argument(help="Recordings (.mvnx, .mvnx.gz, .c3d) or directories searched recursively; may be omitted with --manifest.")]
+Inputs = Annotated[Optional[list[Path]], typer.Argument(help="Recordings (.mvnx, .mvnx.gz, .c3d, MVN Analyze .xlsx or *_Joint Angles ZXY.csv sets) or directories searched recursively; may be omitted with --manifest.")]
 Out = Annotated[Optional[str], typer.Option("-o", "--out", help="Output file; format from the extension (.csv, .jsonl, .parquet). Default: CSV on stdout.")]
 ManifestOpt = Annotated[Optional[Path], typer.Option("--manifest", help="CSV with columns path,subject[,group,session,condition]; its subject wins over the folder name.")]
 SideOpt = Annotated[Side, typer.Option("--side", help="Which leg(s).")]
@@ -973,7 +973,7 @@ def demo(
 @app.command()
 @command
 def stream(
-    recording: Annotated[Path, typer.Argument(metavar="FILE.mvnx", help="MVNX recording to replay.")],
+    recording: Annotated[Path, typer.Argument(metavar="FILE.mvnx", help="MVNX recording (or MVN Analyze .xlsx export) to replay.")],
     to: Annotated[str, typer.Option("--to", help="Where to send the datagrams, HOST:PORT (only there).")] = "127.0.0.1:9763",
     speed: Annotated[str, typer.Option("--speed", help="Replay speed: a factor of real time (1.0) or max.")] = "1.0",
     loss: Annotated[float, typer.Option("--loss", callback=in_range(0, 1), help="Share of datagrams dropped at random (network test).")] = 0.0,

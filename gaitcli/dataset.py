@@ -17,8 +17,9 @@ from typing import IO, Iterable, Iterator
 
 from gaitcli.errors import GaitDataError, GaitUsageError
 
-#: File name endings of the recordings gaitcli reads.
-RECORDING_SUFFIXES = (".mvnx", ".mvnx.gz", ".c3d", ".c3d.gz")
+#: File name endings of the recordings gaitcli reads (a per-sheet CSV set of MVN Analyze is named by its
+#: ``<trial>_Joint Angles ZXY.csv``).
+RECORDING_SUFFIXES = (".mvnx", ".mvnx.gz", ".c3d", ".c3d.gz", ".xlsx", "_joint angles zxy.csv")
 MANIFEST_COLUMNS = ("path", "subject")
 MANIFEST_OPTIONAL = ("group", "session", "condition")
 #: Size caps of the small inputs, bytes: a larger file is refused before it is read.
@@ -51,6 +52,9 @@ def is_recording(path: Path) -> bool:
 def discover(inputs: Iterable[str | Path]) -> list[Path]:
     """Expand files and directories (searched recursively, sorted) into recording paths.
 
+    A file of an MVN per-sheet CSV set (``trial_Segment Position.csv``) stands for
+    its set, named by ``trial_Joint Angles ZXY.csv``.
+
     Raises
     ------
     GaitUsageError
@@ -69,11 +73,15 @@ def discover(inputs: Iterable[str | Path]) -> list[Path]:
             files = sorted(f for f in p.rglob("*") if f.is_file() and is_recording(f))
             if not files:
                 raise GaitUsageError(
-                    "no *.mvnx, *.mvnx.gz, *.c3d or *.c3d.gz files in this directory", file=str(p)
+                    "no *.mvnx, *.mvnx.gz, *.c3d, *.c3d.gz, *.xlsx or *_Joint Angles ZXY.csv files in this directory",
+                    file=str(p),
                 )
             found.extend(files)
         elif p.is_file():
-            found.append(p)
+            from gaitcli.io.mvn_excel import csv_set_key
+
+            key = csv_set_key(p) if p.name.lower().endswith(".csv") else None
+            found.append(key if key is not None else p)
         elif p.exists():
             raise GaitUsageError("not a regular file or directory (a FIFO, socket or device?)", file=str(p))
         else:

@@ -26,10 +26,15 @@ from gaitcli.stream._protocol import DEFAULT_PORT, JOINT_ANGLES, MAX_PAYLOAD, PO
 
 
 def read_for_stream(path: str | Path) -> Recording:
-    """Read an MVNX file with every body segment (``gait score`` reads only the legs')."""
-    if str(path).lower().endswith(".c3d"):
-        raise GaitUsageError("gait stream replays MVNX recordings (.mvnx, .mvnx.gz); C3D has no MVN pose", file=str(path))
+    """Read an MVNX file or MVN Excel export with every body segment (``gait score`` reads only the legs')."""
+    if str(path).lower().endswith((".c3d", ".c3d.gz")):
+        raise GaitUsageError("gait stream replays MVN recordings (.mvnx, .mvnx.gz, .xlsx); C3D has no MVN pose",
+                             file=str(path))
+    from gaitcli.io.mvn_excel import is_mvn_export, read_mvn_excel
     from gaitcli.io.mvnx import read_mvnx
+
+    if is_mvn_export(path):
+        return read_mvn_excel(path, segments=SEGMENTS, joints=None)
 
     return read_mvnx(path, segments=SEGMENTS)
 
