@@ -36,6 +36,9 @@ What it does
       (what ``gait ingest`` did before) and g. by ``gaitcli.ingest.frames_csv``
       (numpy columns; byte-identical, checked), the file read beforehand
 
+   h. ``read_recording`` of the same trial as an MVN Analyze Excel workbook (every block of the
+      frames in its sheet, written by ``gaitcli.io.mvn_excel_writer``; skipped with ``--no-excel``)
+
    plus a baseline child that only imports numpy, lxml, xml.etree and gaitcli
    (every child imports the same set first, so "net" = peak - baseline).
 3. Prints a table (``process s``: the whole child process, interpreter start
@@ -331,6 +334,51 @@ def generate(path: Path, size_mb: float, seed: int = 0) -> int:
     return n_frames
 
 
+def generate_workbook(path: Path, n_frames: int, seed: int = 0) -> None:
+    """The trial of :func:`generate` (same seed, same frames) as an MVN Analyze Excel export.
+
+    Every block of the MVNX frames becomes its sheet (foot contacts have none),
+    MVN-named where gaitcli reads it; values rounded to 6 decimals as in the MVNX.
+    """
+    import numpy as np
+
+    from gaitcli.io import mvn_excel_writer as writer
+    from gaitcli.io import mvn_sheets as names
+
+    rng = np.random.default_rng(seed)
+    parts = [_frame_values(i0, min(2000, n_frames - i0), rng, np) for i0 in range(0, n_frames, 2000)]
+    values = np.round(np.concatenate([v for _, _, v in parts]), 6)
+    frames = np.concatenate([i for i, _, _ in parts])
+    seg_cols = {ax: [c for s in SEGMENTS for c in names.segment_columns(s, ax)]
+                for ax in (names.POSITION_AXES, names.QUATERNION_AXES)}
+    sen_cols = {ax: [f"{names.SEGMENT_NAMES[s]} {a}" for s in SENSORS for a in ax]
+                for ax in (names.POSITION_AXES, names.QUATERNION_AXES)}
+    joint_cols = [c for j, _, _ in JOINTS for c in names.joint_columns(j)]
+    xyz, quat = names.POSITION_AXES, names.QUATERNION_AXES
+    columns = {
+        "orientation": (names.ORIENTATION, seg_cols[quat]), "position": (names.POSITION, seg_cols[xyz]),
+        "velocity": ("Segment Velocity", seg_cols[xyz]), "acceleration": ("Segment Acceleration", seg_cols[xyz]),
+        "angularVelocity": ("Segment Angular Velocity", seg_cols[xyz]),
+        "angularAcceleration": ("Segment Angular Acceleration", seg_cols[xyz]),
+        "sensorFreeAcceleration": ("Sensor Free Acceleration", sen_cols[xyz]),
+        "sensorMagneticField": ("Sensor Magnetic Field", sen_cols[xyz]),
+        "sensorOrientation": ("Sensor Orientation - Quat", sen_cols[quat]),
+        "jointAngle": (names.ANGLES, joint_cols), "jointAngleXZY": ("Joint Angles XZY", joint_cols),
+        "jointAngleErgo": ("Ergonomic Joint Angles ZXY", [f"{e} {a}" for e, _, _ in ERGO for a in
+                                                          ("Lateral Bending", "Axial Bending", "Flexion/Extension")]),
+        "centerOfMass": ("Center of Mass", ["CoM pos x", "CoM pos y", "CoM pos z"]),
+    }
+    sheets, start = {}, 0
+    for block, width in BLOCKS:
+        if block in columns:
+            name, cols = columns[block]
+            assert len(cols) == width, block
+            sheets[name] = (cols, values[:, start:start + width])
+        start += width
+    order = [names.ORIENTATION, names.POSITION] + [n for n in sheets if n not in (names.ORIENTATION, names.POSITION)]
+    writer.write_workbook(path, frames, {n: sheets[n] for n in order}, writer.info_rows(float(RATE_HZ)))
+
+
 # --------------------------------------------------------------------------
 # Child processes: one method each, prints one JSON line
 # --------------------------------------------------------------------------
@@ -366,7 +414,7 @@ def _child(method: str, path: str, dump: str | None) -> None:
     t0 = time.perf_counter()
     if method == "baseline":
         pass
-    elif method == "gaitcli":
+    elif method in ("gaitcli", "excel"):
         rec = read_recording(path)
         ja = rec.joint_angles.reshape(rec.n_frames, -1)  # the hip and knee joints (LEG_COLUMNS of the others)
         result["n_frames"] = rec.n_frames
@@ -471,6 +519,7 @@ LABELS = {
     "etree_full": "(c) xml.etree parse + jointAngle",
     "lxml_scan": "(d) bare lxml iterparse scan",
     "baseline": "baseline (imports only)",
+    "excel": "(h) gaitcli read_recording, .xlsx",
     "ingest_cli": "(e) gait ingest -o out.csv (end to end)",
     "csv_pandas": "(f) CSV rows by pandas to_csv",
     "csv_fast": "(g) CSV rows by frames_csv",
@@ -493,6 +542,7 @@ def main(argv=None) -> int:
     ap.add_argument("--keep", type=Path, help="keep the generated big file at this path")
     ap.add_argument("--repeats", type=int, default=3, help="runs of the fast methods (best wall)")
     ap.add_argument("--no-mvnx-pkg", action="store_true", help="skip the PyPI mvnx package")
+    ap.add_argument("--no-excel", action="store_true", help="skip the MVN Excel workbook of the same trial")
     ap.add_argument("--child", nargs=1, help=argparse.SUPPRESS)
     ap.add_argument("--dump", help=argparse.SUPPRESS)
     ap.add_argument("path", nargs="?", help=argparse.SUPPRESS)
@@ -513,6 +563,12 @@ def main(argv=None) -> int:
         n_small = generate(small, args.small_mb, seed=1)
         size_big = big.stat().st_size / 1e6
         size_small = small.stat().st_size / 1e6
+        book = tmp / "fullbody_big.xlsx"
+        if not args.no_excel:
+            t1 = time.perf_counter()
+            generate_workbook(book, n_big, seed=0)
+            print(f"generated {book.name}: {book.stat().st_size / 1e6:.1f} MB, the same {n_big} frames as "
+                  f"{big.name} in {len(BLOCKS) - 1} data sheets, in {time.perf_counter() - t1:.1f} s")
         load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
         print(f"machine: {platform.platform()}, {os.cpu_count()} cores, python {platform.python_version()}, "
               f"numpy {np.__version__}, lxml {_lxml_version()}, {_dt.date.today().isoformat()}, "
@@ -543,13 +599,15 @@ def main(argv=None) -> int:
         cli_small = measure("ingest_cli", small, args.repeats)
         res["csv_pandas"] = measure("csv_pandas", big, 1, dump=tmp / "rows_pandas.csv")
         res["csv_fast"] = measure("csv_fast", big, args.repeats, dump=tmp / "rows_fast.csv")
+        if not args.no_excel:
+            res["excel"] = measure("excel", book, args.repeats, dump=tmp / "ja_excel.npy")
 
         base = res["baseline"]["maxrss_mb"]
         print()
         print(f"{'method':40s} {'wall s':>7s} {'process s':>9s} {'runs':>4s} {'peak RSS MB':>12s} {'net MB':>7s} "
               f"{'frames':>7s}")
         for key in ("gaitcli", "mvnx_pkg", "etree_full", "lxml_scan", "baseline", "ingest_cli", "csv_pandas",
-                    "csv_fast"):
+                    "csv_fast", "excel"):
             r = res.get(key)
             if r is None:
                 continue
@@ -562,7 +620,7 @@ def main(argv=None) -> int:
         # correctness
         print()
         ja_a = np.load(tmp / "ja_gaitcli.npy") if (tmp / "ja_gaitcli.npy").exists() else None
-        for key, fname in (("etree_full", "ja_etree.npy"), ("mvnx_pkg", "ja_mvnx.npy")):
+        for key, fname in (("etree_full", "ja_etree.npy"), ("mvnx_pkg", "ja_mvnx.npy"), ("excel", "ja_excel.npy")):
             f = tmp / fname
             if ja_a is None or not f.exists():
                 continue
@@ -609,6 +667,13 @@ def main(argv=None) -> int:
             gain = res["csv_pandas"]["wall_s"] / res["csv_fast"]["wall_s"]
             verdicts.append((f"CSV rows: pandas to_csv wall / frames_csv wall (byte-identical: {same})", gain,
                              ">= 2", gain >= 2 and same, LABELS["csv_pandas"]))
+        xl = res.get("excel")
+        if xl is not None and xl["ok"] and ga["ok"]:
+            ratio = xl["wall_s"] / ga["wall_s"]
+            verdicts.append(("MVN Excel: .xlsx read wall / MVNX read wall (the same trial)", ratio, "<= 3",
+                             ratio <= 3, LABELS["gaitcli"]))
+            verdicts.append(("MVN Excel: .xlsx read peak RSS MB", xl["maxrss_mb"], "<= 300", xl["maxrss_mb"] <= 300,
+                             "-"))
         for name, value, target, ok, peer in verdicts:
             print(f"{'PASS' if ok else 'FAIL'}  {name}: {value:.2f} (target {target}; peer {peer})")
         if ga["ok"] and res.get("mvnx_pkg", {}).get("ok"):
