@@ -16,10 +16,12 @@ from pathlib import Path
 from typing import IO, Iterable, Iterator
 
 from gaitcli.errors import GaitDataError, GaitUsageError
+from gaitcli.io import mvn_sheets
 
-#: File name endings of the recordings gaitcli reads (a per-sheet CSV set of MVN Analyze is named by its
-#: ``<trial>_Joint Angles ZXY.csv``).
-RECORDING_SUFFIXES = (".mvnx", ".mvnx.gz", ".c3d", ".c3d.gz", ".xlsx", "_joint angles zxy.csv")
+#: The CSV file that names a per-sheet CSV set of an MVN Analyze export (lower case; matched case-insensitively).
+CSV_KEY_SUFFIX = f"_{mvn_sheets.ANGLES}.csv".lower()
+#: File name endings of the recordings gaitcli reads.
+RECORDING_SUFFIXES = (".mvnx", ".mvnx.gz", ".c3d", ".c3d.gz", ".xlsx", CSV_KEY_SUFFIX)
 MANIFEST_COLUMNS = ("path", "subject")
 MANIFEST_OPTIONAL = ("group", "session", "condition")
 #: Size caps of the small inputs, bytes: a larger file is refused before it is read.
@@ -78,8 +80,6 @@ def discover(inputs: Iterable[str | Path]) -> list[Path]:
                 )
             found.extend(files)
         elif p.is_file():
-            from gaitcli.io.mvn_excel import csv_set_key
-
             key = csv_set_key(p) if p.name.lower().endswith(".csv") else None
             found.append(key if key is not None else p)
         elif p.exists():
@@ -94,6 +94,21 @@ def discover(inputs: Iterable[str | Path]) -> list[Path]:
             seen.add(key)
             unique.append(f)
     return unique
+
+
+def csv_set_key(path: str | Path) -> Path | None:
+    """The ``<trial>_Joint Angles ZXY.csv`` of the MVN CSV set a file belongs to, or None.
+
+    ``trial_Segment Position.csv`` -> ``trial_Joint Angles ZXY.csv`` (in the same
+    folder, whether it exists or not); a CSV not named after an MVN sheet -> None.
+    """
+    path = Path(path)
+    lower = path.name.lower()
+    for sheet in mvn_sheets.EXPORT_SHEETS:
+        suffix = f"_{sheet}.csv".lower()
+        if lower.endswith(suffix) and len(lower) > len(suffix):
+            return path.with_name(path.name[: -len(suffix)] + f"_{mvn_sheets.ANGLES}.csv")
+    return None
 
 
 def read_manifest(path: str | Path) -> dict[Path, InputFile]:

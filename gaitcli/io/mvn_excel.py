@@ -2,7 +2,7 @@
 
 Names of sheets and columns: :mod:`gaitcli.io.mvn_sheets`.  A trial is either
 one workbook or a set of CSV files ``<trial>_<sheet>.csv`` in one folder,
-named by its ``<trial>_Joint Angles ZXY.csv`` (:func:`csv_set_key`).  Only the
+named by its ``<trial>_Joint Angles ZXY.csv`` (:func:`gaitcli.dataset.csv_set_key`).  Only the
 sheets and columns needed are read: the frame rate from ``General
 Information``, the hip and knee triples from ``Joint Angles ZXY`` and, where
 the export has them, the leg segments' positions and quaternions.
@@ -30,14 +30,13 @@ from typing import Iterable
 
 import numpy as np
 
+from gaitcli.dataset import CSV_KEY_SUFFIX, check_input_file
 from gaitcli.errors import GaitDataError
 from gaitcli.io import mvn_sheets as names
 from gaitcli.io.mvnx import FRAME_RATE_RANGE, LEG_JOINTS, MAX_INDEX
 from gaitcli.io.xlsx_guard import MAX_CELLS, MAX_ROWS, open_workbook_zip, scan_sheet, sheet_parts
 from gaitcli.recording import LEG_SEGMENTS, Recording, RecordingMeta
 
-#: The CSV file that names a per-sheet CSV set (lower case; matched case-insensitively).
-CSV_KEY_SUFFIX = f"_{names.ANGLES}.csv".lower()
 #: Largest per-sheet CSV file, bytes, and largest ``General Information`` file or sheet grid.
 MAX_CSV_BYTES = 2 << 30
 MAX_INFO_BYTES = 1 << 20
@@ -60,22 +59,6 @@ def is_mvn_export(path: str | Path) -> bool:
     """True for ``*.xlsx`` and ``*_Joint Angles ZXY.csv`` (case-insensitive)."""
     name = Path(path).name.lower()
     return name.endswith(".xlsx") or name.endswith(CSV_KEY_SUFFIX)
-
-
-def csv_set_key(path: str | Path) -> Path | None:
-    """The ``<trial>_Joint Angles ZXY.csv`` of the set a per-sheet CSV file belongs to, or None.
-
-    ``trial_Segment Position.csv`` -> ``trial_Joint Angles ZXY.csv`` (in the
-    same folder, whether it exists or not); a CSV not named after an MVN sheet
-    -> None.
-    """
-    path = Path(path)
-    lower = path.name.lower()
-    for sheet in names.EXPORT_SHEETS:
-        suffix = f"_{sheet}.csv".lower()
-        if lower.endswith(suffix) and len(lower) > len(suffix):
-            return path.with_name(path.name[: -len(suffix)] + f"_{names.ANGLES}.csv")
-    return None
 
 
 def read_mvn_excel(
@@ -235,7 +218,7 @@ class _Workbook:
     format = "mvn-xlsx"
 
     def __init__(self, path: str):
-        _check_file(path, "workbook")
+        check_input_file(path, "workbook")
         self.path = path
         self._zip = open_workbook_zip(path)
         try:
@@ -354,7 +337,7 @@ class _CsvSet:
             raise GaitDataError(f'no "{self.stem}_{sheet}.csv" beside it; expected the CSV files of every sheet '
                                 "read (the frame rate is in General Information)", file=str(self.key),
                                 where=self.where(sheet))
-        _check_file(self._files[sheet], "CSV", max_bytes)
+        check_input_file(self._files[sheet], "CSV", max_bytes)
         return self._files[sheet]
 
     def info_rows(self) -> list[list]:
@@ -441,12 +424,6 @@ def _rotate_inverse(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     w, u = q[:, :1], -q[:, 1:]
     t = 2.0 * np.cross(u, v)
     return v + w * t + np.cross(u, t)
-
-
-def _check_file(path, what: str, max_bytes: int | None = None) -> None:
-    from gaitcli.dataset import check_input_file  # gaitcli.dataset imports this module
-
-    check_input_file(path, what, max_bytes)
 
 
 def _short(exc: BaseException, n: int = 120) -> str:
