@@ -36,8 +36,9 @@ What it does
       (what ``gait ingest`` did before) and g. by ``gaitcli.ingest.frames_csv``
       (numpy columns; byte-identical, checked), the file read beforehand
 
-   h. ``read_recording`` of the same trial as an MVN Analyze Excel workbook (every block of the
-      frames in its sheet, written by ``gaitcli.io.mvn_excel_writer``; skipped with ``--no-excel``)
+   h. ``read_recording`` of an MVN Analyze Excel workbook of about ``--xlsx-mb`` MB (every block of
+      the frames in its sheet, written by ``gaitcli.io.mvn_excel_writer``) against the MVNX of the
+      same trial (same frames and values, 6 decimals); skipped with ``--no-excel``
 
    plus a baseline child that only imports numpy, lxml, xml.etree and gaitcli
    (every child imports the same set first, so "net" = peak - baseline).
@@ -519,7 +520,8 @@ LABELS = {
     "etree_full": "(c) xml.etree parse + jointAngle",
     "lxml_scan": "(d) bare lxml iterparse scan",
     "baseline": "baseline (imports only)",
-    "excel": "(h) gaitcli read_recording, .xlsx",
+    "excel_mvnx": "(h) the Excel trial's MVNX, read_recording",
+    "excel": "(h) the same trial, .xlsx, read_recording",
     "ingest_cli": "(e) gait ingest -o out.csv (end to end)",
     "csv_pandas": "(f) CSV rows by pandas to_csv",
     "csv_fast": "(g) CSV rows by frames_csv",
@@ -542,6 +544,7 @@ def main(argv=None) -> int:
     ap.add_argument("--keep", type=Path, help="keep the generated big file at this path")
     ap.add_argument("--repeats", type=int, default=3, help="runs of the fast methods (best wall)")
     ap.add_argument("--no-mvnx-pkg", action="store_true", help="skip the PyPI mvnx package")
+    ap.add_argument("--xlsx-mb", type=float, default=100.0, help="size of the MVN Excel workbook (MB)")
     ap.add_argument("--no-excel", action="store_true", help="skip the MVN Excel workbook of the same trial")
     ap.add_argument("--child", nargs=1, help=argparse.SUPPRESS)
     ap.add_argument("--dump", help=argparse.SUPPRESS)
@@ -563,12 +566,16 @@ def main(argv=None) -> int:
         n_small = generate(small, args.small_mb, seed=1)
         size_big = big.stat().st_size / 1e6
         size_small = small.stat().st_size / 1e6
-        book = tmp / "fullbody_big.xlsx"
-        if not args.no_excel:
+        book, trial = tmp / "trial.xlsx", tmp / "trial.mvnx"
+        if not args.no_excel:  # a workbook of about --xlsx-mb and the MVNX of the same trial (frames, values)
             t1 = time.perf_counter()
-            generate_workbook(book, n_big, seed=0)
-            print(f"generated {book.name}: {book.stat().st_size / 1e6:.1f} MB, the same {n_big} frames as "
-                  f"{big.name} in {len(BLOCKS) - 1} data sheets, in {time.perf_counter() - t1:.1f} s")
+            generate_workbook(book, 1000, seed=2)
+            per_frame = book.stat().st_size / 1000
+            n_trial = generate(trial, args.xlsx_mb * 1e6 / per_frame * size_big * 1e6 / n_big / 1e6, seed=2)
+            generate_workbook(book, n_trial, seed=2)
+            print(f"generated {book.name}: {book.stat().st_size / 1e6:.1f} MB, {len(BLOCKS) - 1} data sheets, "
+                  f"and {trial.name}: {trial.stat().st_size / 1e6:.1f} MB, the same {n_trial} frames, in "
+                  f"{time.perf_counter() - t1:.1f} s")
         load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
         print(f"machine: {platform.platform()}, {os.cpu_count()} cores, python {platform.python_version()}, "
               f"numpy {np.__version__}, lxml {_lxml_version()}, {_dt.date.today().isoformat()}, "
@@ -600,6 +607,7 @@ def main(argv=None) -> int:
         res["csv_pandas"] = measure("csv_pandas", big, 1, dump=tmp / "rows_pandas.csv")
         res["csv_fast"] = measure("csv_fast", big, args.repeats, dump=tmp / "rows_fast.csv")
         if not args.no_excel:
+            res["excel_mvnx"] = measure("gaitcli", trial, args.repeats, dump=tmp / "ja_trial.npy")
             res["excel"] = measure("excel", book, args.repeats, dump=tmp / "ja_excel.npy")
 
         base = res["baseline"]["maxrss_mb"]
@@ -607,7 +615,7 @@ def main(argv=None) -> int:
         print(f"{'method':40s} {'wall s':>7s} {'process s':>9s} {'runs':>4s} {'peak RSS MB':>12s} {'net MB':>7s} "
               f"{'frames':>7s}")
         for key in ("gaitcli", "mvnx_pkg", "etree_full", "lxml_scan", "baseline", "ingest_cli", "csv_pandas",
-                    "csv_fast", "excel"):
+                    "csv_fast", "excel_mvnx", "excel"):
             r = res.get(key)
             if r is None:
                 continue
@@ -620,7 +628,7 @@ def main(argv=None) -> int:
         # correctness
         print()
         ja_a = np.load(tmp / "ja_gaitcli.npy") if (tmp / "ja_gaitcli.npy").exists() else None
-        for key, fname in (("etree_full", "ja_etree.npy"), ("mvnx_pkg", "ja_mvnx.npy"), ("excel", "ja_excel.npy")):
+        for key, fname in (("etree_full", "ja_etree.npy"), ("mvnx_pkg", "ja_mvnx.npy")):
             f = tmp / fname
             if ja_a is None or not f.exists():
                 continue
@@ -630,6 +638,12 @@ def main(argv=None) -> int:
             else:
                 print(f"hip and knee jointAngle agreement gaitcli vs {key}: shape {ja_a.shape}, "
                       f"max |diff| = {np.max(np.abs(ja_a - other)):.3g}")
+
+        if (tmp / "ja_trial.npy").exists() and (tmp / "ja_excel.npy").exists():
+            a, b = np.load(tmp / "ja_trial.npy"), np.load(tmp / "ja_excel.npy")
+            same = a.shape == b.shape
+            print(f"hip and knee angles, .xlsx vs MVNX of the same trial: shape {b.shape}, max |diff| = "
+                  f"{np.max(np.abs(a - b)) if same else 'SHAPE MISMATCH'}")
 
         # targets
         ga = res["gaitcli"]
@@ -667,11 +681,11 @@ def main(argv=None) -> int:
             gain = res["csv_pandas"]["wall_s"] / res["csv_fast"]["wall_s"]
             verdicts.append((f"CSV rows: pandas to_csv wall / frames_csv wall (byte-identical: {same})", gain,
                              ">= 2", gain >= 2 and same, LABELS["csv_pandas"]))
-        xl = res.get("excel")
-        if xl is not None and xl["ok"] and ga["ok"]:
-            ratio = xl["wall_s"] / ga["wall_s"]
+        xl, xm = res.get("excel"), res.get("excel_mvnx")
+        if xl is not None and xl["ok"] and xm["ok"]:
+            ratio = xl["wall_s"] / xm["wall_s"]
             verdicts.append(("MVN Excel: .xlsx read wall / MVNX read wall (the same trial)", ratio, "<= 3",
-                             ratio <= 3, LABELS["gaitcli"]))
+                             ratio <= 3, LABELS["excel_mvnx"]))
             verdicts.append(("MVN Excel: .xlsx read peak RSS MB", xl["maxrss_mb"], "<= 300", xl["maxrss_mb"] <= 300,
                              "-"))
         for name, value, target, ok, peer in verdicts:
