@@ -16,9 +16,12 @@ from pathlib import Path
 from typing import IO, Iterable, Iterator
 
 from gaitcli.errors import GaitDataError, GaitUsageError
+from gaitcli.io import mvn_sheets
 
+#: The CSV file that names a per-sheet CSV set of an MVN Analyze export (lower case; matched case-insensitively).
+CSV_KEY_SUFFIX = f"_{mvn_sheets.ANGLES}.csv".lower()
 #: File name endings of the recordings gaitcli reads.
-RECORDING_SUFFIXES = (".mvnx", ".mvnx.gz", ".c3d", ".c3d.gz")
+RECORDING_SUFFIXES = (".mvnx", ".mvnx.gz", ".c3d", ".c3d.gz", ".xlsx", CSV_KEY_SUFFIX)
 MANIFEST_COLUMNS = ("path", "subject")
 MANIFEST_OPTIONAL = ("group", "session", "condition")
 #: Size caps of the small inputs, bytes: a larger file is refused before it is read.
@@ -51,6 +54,9 @@ def is_recording(path: Path) -> bool:
 def discover(inputs: Iterable[str | Path]) -> list[Path]:
     """Expand files and directories (searched recursively, sorted) into recording paths.
 
+    A file of an MVN per-sheet CSV set (``trial_Segment Position.csv``) stands for
+    its set, named by ``trial_Joint Angles ZXY.csv``.
+
     Raises
     ------
     GaitUsageError
@@ -69,11 +75,13 @@ def discover(inputs: Iterable[str | Path]) -> list[Path]:
             files = sorted(f for f in p.rglob("*") if f.is_file() and is_recording(f))
             if not files:
                 raise GaitUsageError(
-                    "no *.mvnx, *.mvnx.gz, *.c3d or *.c3d.gz files in this directory", file=str(p)
+                    "no *.mvnx, *.mvnx.gz, *.c3d, *.c3d.gz, *.xlsx or *_Joint Angles ZXY.csv files in this directory",
+                    file=str(p),
                 )
             found.extend(files)
         elif p.is_file():
-            found.append(p)
+            key = csv_set_key(p) if p.name.lower().endswith(".csv") else None
+            found.append(key if key is not None else p)
         elif p.exists():
             raise GaitUsageError("not a regular file or directory (a FIFO, socket or device?)", file=str(p))
         else:
@@ -86,6 +94,21 @@ def discover(inputs: Iterable[str | Path]) -> list[Path]:
             seen.add(key)
             unique.append(f)
     return unique
+
+
+def csv_set_key(path: str | Path) -> Path | None:
+    """The ``<trial>_Joint Angles ZXY.csv`` of the MVN CSV set a file belongs to, or None.
+
+    ``trial_Segment Position.csv`` -> ``trial_Joint Angles ZXY.csv`` (in the same
+    folder, whether it exists or not); a CSV not named after an MVN sheet -> None.
+    """
+    path = Path(path)
+    lower = path.name.lower()
+    for sheet in mvn_sheets.EXPORT_SHEETS:
+        suffix = f"_{sheet}.csv".lower()
+        if lower.endswith(suffix) and len(lower) > len(suffix):
+            return path.with_name(path.name[: -len(suffix)] + f"_{mvn_sheets.ANGLES}.csv")
+    return None
 
 
 def read_manifest(path: str | Path) -> dict[Path, InputFile]:
