@@ -817,11 +817,14 @@ def score(
     For each phase the difference between the subject's motion and the
     healthy reference policy is taken in the nullspace of the healthy
     cohort's constraint (valid for one walking speed and few cycles), with a
-    bootstrap interval over cycles, a z value and a normal/abnormal label
-    against the healthy limit of a recording like this one (a 5 % prediction
-    limit from the training subjects, cut to its cycles and speed), whether
-    the subject's own data identify each constraint, and the
-    average-template baselines for comparison.  The recordings are analysed
+    bootstrap interval over cycles, a z value and the APD's label
+    (apd_label) against the healthy limit of a recording like this one (a 5 %
+    prediction limit from the training subjects, cut to its cycles and speed),
+    whether the subject's own data identify each constraint, and the
+    average-template baselines for comparison.  The leg's label is abnormal
+    when the APD, the APD of a phase, or the hip or knee curve against healthy
+    walking at the leg's own cadence lies outside its healthy limit; the row
+    says which (label_reason).  The recordings are analysed
     with the settings stored in the model (events, phases, filter); each row
     records them, with the curves and parameters the report shows.  Cycles
     slower or faster than every training cycle are left out (the healthy APD
@@ -829,7 +832,8 @@ def score(
 
     A subject that cannot be scored (no or too few accepted cycles, or too
     few at the reference's speeds) gets its own row with label "not
-    assessable", the reason and what to record; the others are scored
+    assessable", the reason and what to record, and, when it has accepted
+    cycles, the label of its joint curves alone (kinematic_label); the others are scored
     as if it were absent.  Exit status: 0 when every input file was read
     (not-assessable rows included), 1 when any file could not be read (the
     other rows are still written).
