@@ -8,6 +8,7 @@ progress and messages to stderr.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import errno
 import functools
@@ -15,6 +16,7 @@ import math
 import os
 import signal
 import sys
+import warnings
 from enum import Enum
 from pathlib import Path
 from typing import Annotated, Callable, Optional
@@ -140,12 +142,32 @@ def command(fn: Callable) -> Callable:
     return wrapper
 
 
+@contextlib.contextmanager
+def _quiet_library_warnings():
+    """No library warning (numpy's ``RuntimeWarning`` ...) reaches stderr unless ``--debug``: ignored in this
+    process and, through ``PYTHONWARNINGS``, in the worker processes started during the command."""
+    if _state["debug"]:
+        yield
+        return
+    saved = os.environ.get("PYTHONWARNINGS")
+    os.environ["PYTHONWARNINGS"] = "ignore"
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            yield
+    finally:
+        if saved is None:
+            os.environ.pop("PYTHONWARNINGS", None)
+        else:
+            os.environ["PYTHONWARNINGS"] = saved
+
+
 def _guarded(fn: Callable, args, kwargs, rolled_back: list):
     """Run a command in an output transaction and turn every error into one line and an exit code."""
     from gaitcli.io.atomic import output_transaction
 
     try:
-        with output_transaction(keep=lambda e: isinstance(e, typer.Exit) and not e.exit_code,
+        with _quiet_library_warnings(), output_transaction(keep=lambda e: isinstance(e, typer.Exit) and not e.exit_code,
                                 on_rollback=rolled_back.append):
             result = fn(*args, **kwargs)
             sys.stdout.flush()  # a full or closed stdout fails here, inside the transaction

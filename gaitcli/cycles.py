@@ -14,14 +14,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from gaitcli.events import GaitEvents
-from gaitcli.kinematics import LegKinematics
+from gaitcli.kinematics import SHORTEST_CYCLE_S, LegKinematics
 
 
 @dataclass(frozen=True)
 class CycleBounds:
     """Acceptance bounds for a walking cycle (stride) duration, seconds."""
 
-    min_s: float = 0.6
+    min_s: float = SHORTEST_CYCLE_S
     max_s: float = 2.5
 
 

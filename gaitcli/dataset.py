@@ -237,7 +237,7 @@ def bounded_lines(stream: IO[str], file: str, max_bytes: int = MAX_LINE_BYTES,
         if len(text) > max_bytes:
             raise GaitDataError(f"line longer than {max_bytes >> 20} MiB; expected one score per line",
                                 file=file, where=f"line {number}")
-        if json_depth(text) > max_depth:
+        if text.strip() and json_depth(text) > max_depth:  # a blank line costs a strip, nothing more
             raise GaitDataError(f"JSON nested deeper than {max_depth} levels; expected a score of gait score",
                                 file=file, where=f"line {number}")
         yield text

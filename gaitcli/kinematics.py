@@ -39,6 +39,9 @@ FLEXION = 2  # index of flexion/extension in an MVNX jointAngle triple
 #: Plausible flexion ranges in degrees; values outside suggest radians or a broken export.
 HIP_RANGE_DEG = (-60.0, 130.0)
 KNEE_RANGE_DEG = (-30.0, 160.0)
+#: The shortest walking cycle, seconds (:class:`gaitcli.cycles.CycleBounds` default).  A recording shorter
+#: than this holds no cycle, and too little of one to tell degrees from radians by the angles' span.
+SHORTEST_CYCLE_S = 0.6
 
 
 @dataclass(frozen=True)
@@ -445,6 +448,11 @@ def _check_legs(rec: Recording, hip: np.ndarray, knee: np.ndarray, side: str, fr
         )
     for label, values, (lo, hi) in ((hip_j, hip, HIP_RANGE_DEG), (knee_j, knee, KNEE_RANGE_DEG)):
         if np.max(np.abs(values)) <= np.pi and np.ptp(values) > 0.2:
+            if values.size < SHORTEST_CYCLE_S * rec.meta.frame_rate_hz:
+                raise GaitDataError(
+                    f"{values.size} data frames ({values.size / rec.meta.frame_rate_hz:.3g} s): too few frames to "
+                    f"tell degrees from radians or to hold a gait cycle; expected at least {SHORTEST_CYCLE_S:g} s "
+                    "of walking", file=rec.path, where=rec.meta.joint_name(label))
             raise GaitDataError(
                 f"flexion spans only {np.min(values):.3g}..{np.max(values):.3g}; the angles look "
                 "like radians, expected degrees",

@@ -423,6 +423,11 @@ class SubjectScore(ScoreRow):
             raise GaitDataError(f"label {row['label']!r} contradicts apd {row['apd']:.6g} against threshold "
                                 f"{row['threshold']:.6g} (expected {expected_label!r})", file=file, where=where)
         gait = _gait_from_json(row, k, file, line)
+        _check_counts(row, gait, file, line)
+        if row["n_cycles"] > row["n_samples"]:
+            raise GaitDataError(f"n_cycles {_count_text(row['n_cycles'])} is more than n_samples "
+                                f"{_count_text(row['n_samples'])}; every scored cycle has samples",
+                                file=file, where=where)
         personal = _personal_from_json(row, k, file, line)
         return cls(
             subject=row["subject"], side=row["side"], group=row["group"], n_cycles=row["n_cycles"],
@@ -506,6 +511,7 @@ class NotAssessable(ScoreRow):
             raise GaitDataError(f"pipeline malformed ({exc}); expected the settings written by gait score",
                                 file=file, where=f"line {line}: pipeline") from None
         gait = _gait_from_json(row, n_phases, file, line)
+        _check_counts(row, gait, file, line)
         return cls(subject=row["subject"], side=row["side"], group=row["group"], n_cycles=row["n_cycles"],
                    reason=row["reason"], advice=row["advice"], files=tuple(row["files"]),
                    file_sha256=tuple(row["file_sha256"]), pipeline=row["pipeline"], gait=gait,
@@ -528,6 +534,25 @@ def _check_fields(row, fields: dict, file: str, line: int) -> None:
     if len(row["file_sha256"]) != len(row["files"]):
         raise GaitDataError(f"{len(row['file_sha256'])} file_sha256 values for {len(row['files'])} files; "
                             "expected one per file", file=file, where=where)
+
+
+def _count_text(n: int) -> str:
+    """A count for a message: a number of more than 12 digits is named by its length."""
+    return str(n) if n < 10**12 else f"of {len(str(n))} digits"
+
+
+def _check_counts(row: dict, gait: GaitSummary, file: str, line: int) -> None:
+    """Cycle counts that cannot be true: ``n_cycles`` above the cycles the row carries curves of, or more
+    accepted than candidate cycles (a 400-digit ``n_cycles`` is refused here, like any count no recording had)."""
+    where = f"line {line}"
+    curves = gait.curves.shape[0]
+    if row["n_cycles"] > curves:
+        raise GaitDataError(f"n_cycles {_count_text(row['n_cycles'])} is more than the {curves} accepted cycles whose "
+                            "curves the row carries; expected the count written by gait score", file=file, where=where)
+    if not curves <= gait.n_accepted <= gait.n_candidate:
+        raise GaitDataError(f"gait counts {curves} curves, {_count_text(gait.n_accepted)} accepted and "
+                            f"{_count_text(gait.n_candidate)} candidate cycles; expected curves <= accepted <= "
+                            "candidates", file=file, where=f"{where}: gait")
 
 
 def _gait_from_json(row: dict, n_phases: int, file: str, line: int) -> GaitSummary:

@@ -204,8 +204,10 @@ def test_stale_part_files_of_dead_runs_are_removed(tmp_path):
             p.write_text("partial")
         with atomic_path(target) as tmp:
             tmp.write_text("complete\n")
-        assert listing(tmp_path) == sorted([live.name, other.name, "frames.csv"])
-        assert remove_stale_parts(tmp_path / "other.csv") == [other]
+        # every dead run's file in the folder goes, whichever output it was writing; the live one stays
+        assert listing(tmp_path) == sorted([live.name, "frames.csv"])
+        other.write_text("partial")
+        assert remove_stale_parts(tmp_path / "frames.csv") == [other]
     finally:
         alive.kill()
         alive.wait()

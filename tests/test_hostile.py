@@ -27,6 +27,7 @@ import zipfile
 import zlib
 from pathlib import Path
 
+import numpy as np
 import pytest
 from typer.testing import CliRunner
 
@@ -795,3 +796,75 @@ def test_model_with_valid_checksum_but_malformed_meta(tmp_path, base):
         if "internal error" in res.stderr:
             pytest.xfail("needs the gaitcli/model.py diff (KeyError/AttributeError in ReferenceModel.load)")
         assert_one_line_error(res.exit_code, res.stderr, path)
+
+
+# --------------------------------------------------------------------------- issue #34: the last hostile cases
+
+
+def test_stale_part_of_a_killed_ingest_is_removed_by_the_next_run_into_the_folder(tmp_path, base):
+    """A SIGKILLed ``gait ingest`` leaves ``.frames.csv.PID.XXXX.part``; the next run writing any output into the
+    same folder removes it (before, only a later write of frames.csv itself did)."""
+    rec = tmp_path / "walk.mvnx"
+    rec.write_bytes(base)
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "frames.csv").write_text("earlier output\n")
+    dead = subprocess.Popen(["true"])
+    dead.wait()
+    killed = out / f".frames.csv.{dead.pid}.k1ll3d_x.part"  # what a SIGKILL mid-write leaves behind
+    killed.write_text("half a table")
+    res = runner.invoke(app, ["ingest", str(rec), "-o", str(out / "other.csv")])
+    assert res.exit_code == 0, res.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["frames.csv", "other.csv"]
+
+
+def test_no_library_warning_reaches_stderr_unless_debug(tmp_path, base, monkeypatch):
+    """numpy's RuntimeWarning (force-plate edges of a Y-up C3D) and any other library warning are kept from the
+    terminal; --debug shows them."""
+    import warnings
+
+    import gaitcli.pipeline as pipeline
+
+    rec = tmp_path / "walk.mvnx"
+    rec.write_bytes(base)
+    analyse = pipeline.Pipeline.analyse_leg
+
+    def noisy(self, item, leg):
+        np.float64(0.0) / np.float64(0.0)  # RuntimeWarning: invalid value encountered
+        warnings.warn("a library's warning", UserWarning)
+        return analyse(self, item, leg)
+
+    monkeypatch.setattr(pipeline.Pipeline, "analyse_leg", noisy)
+    for args, expected in ((["cycles", str(rec)], set()), (["--debug", "cycles", str(rec)], {RuntimeWarning, UserWarning})):
+        with warnings.catch_warnings(record=True) as shown:  # what Python would print on stderr
+            warnings.simplefilter("always")
+            res = runner.invoke(app, args)
+        assert res.exit_code == 0 and {w.category for w in shown} == expected, (args, shown)
+        assert "Warning" not in res.stderr
+
+
+def test_plate_without_area_in_the_horizontal_plane_gives_no_warning():
+    """A plate whose corners project onto a line (a Y-up file read as Z-up): no point inside, no RuntimeWarning."""
+    import warnings
+
+    from gaitcli.events._recorded import _inside
+
+    edge_on = np.array([[0.0, 0.0], [0.5, 0.0], [0.5, 0.0], [0.0, 0.0]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert not _inside(np.array([[0.2, 0.0], [1.0, 1.0]]), edge_on, 0.01).any()
+    square = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    assert _inside(np.array([[0.5, 0.5], [1.5, 0.5]]), square, 0.0).tolist() == [True, False]
+
+
+def test_two_frames_are_too_few_not_radians(tmp_path):
+    """Two frames of angles within +-pi: the message says too few frames (it said "look like radians")."""
+    from conftest import JOINTS, joint_angle_frames
+
+    ja = joint_angle_frames(2)
+    for joint in ("jLeftHip", "jRightHip"):
+        ja[:, JOINTS.index(joint), 2] = [2.5, 2.9]
+    path, _ = make_mvnx(tmp_path / "two.mvnx", n=2, joint_angles=ja)
+    res = runner.invoke(app, ["cycles", str(path)])
+    line = assert_one_line_error(res.exit_code, res.stderr, path, fragment="2 data frames")
+    assert "too few frames" in line and "look like radians" not in line

@@ -297,6 +297,56 @@ def test_wrong_values_are_named(scored, change, message):
     assert message in str(info.value)
 
 
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"n_cycles": int("9" * 400)}, "n_cycles of 400 digits is more than the {curves} accepted cycles"),
+        ({"n_cycles": "curves+1"}, "n_cycles {curves+1} is more than the {curves} accepted cycles"),
+        ({"n_samples": "n_cycles-1"}, "n_cycles {n_cycles} is more than n_samples {n_cycles-1}"),
+        ({"gait": "n_candidate+1"}, "{curves} curves, {n_candidate+1} accepted and {n_candidate} candidate cycles"),
+    ],
+)
+def test_counts_that_cannot_be_true_are_refused(scored, change, message):
+    """Counts are checked against each other and against the cycles the row carries curves of (issue #34)."""
+    row = json.loads(json.dumps(scored[0][0]))
+    known = {"curves": len(row["gait"]["curves_deg"]), "n_cycles": row["n_cycles"],
+             "n_candidate": row["gait"]["n_candidate"]}
+    assert row["n_cycles"] <= known["curves"] == row["gait"]["n_accepted"] <= known["n_candidate"]
+    (key, value), = change.items()
+    if key == "gait":
+        row["gait"]["n_accepted"] = eval(value, {}, known)
+    else:
+        row[key] = eval(value, {}, known) if isinstance(value, str) else value
+    with pytest.raises(GaitDataError, match=r"^<stdin>: line 1") as info:
+        load_score_rows(["-"], stdin=io.StringIO(json.dumps(row) + "\n"))
+    assert message.format(**{k: eval(k, {}, known) for k in ("curves", "curves+1", "n_cycles", "n_cycles-1",
+                                                             "n_candidate", "n_candidate+1")}) in str(info.value)
+
+
+def test_number_beyond_pythons_digit_limit_is_a_data_error(scored):
+    row = scored[0][0]
+    text = json.dumps(row).replace(f'"n_cycles": {row["n_cycles"]},', '"n_cycles": ' + "9" * 5000 + ",")
+    assert "9" * 5000 in text
+    with pytest.raises(GaitDataError, match="line 1: not valid JSON .a number with too many digits"):
+        load_score_rows(["-"], stdin=io.StringIO(text + "\n"))
+
+
+def test_blank_lines_cost_nothing(scored, tmp_path, monkeypatch):
+    """Two million blank lines before one good row: the nesting check runs on the row only (it took 170 us
+    per line, past 120 s for the file), so the file is checked and read in about a second."""
+    import gaitcli.dataset as dataset
+
+    calls = []
+    depth = dataset.json_depth
+    monkeypatch.setattr(dataset, "json_depth", lambda line: calls.append(line) or depth(line))
+    good = scored[3].read_text().splitlines()[0]
+    path = tmp_path / "blank.jsonl"
+    path.write_text("\n" * 2_000_000 + " \t\n" + good + "\n")
+    dataset.check_score_file(path)
+    assert calls == [good + "\n"]
+    assert [r.to_json() for r in load_score_rows([path])] == [scored[0][0]]
+
+
 def test_recordings_and_missing_files_are_usage_errors(tmp_path):
     with pytest.raises(GaitUsageError, match="is a recording, not scores; run gait score"):
         load_score_rows([tmp_path / "walk.mvnx.gz"])

@@ -209,7 +209,10 @@ class ForcePlateEvents:
 def _inside(points: np.ndarray, corners: np.ndarray, margin: float) -> np.ndarray:
     """Points (k, 2) inside the convex polygon ``corners`` (c, 2), grown by ``margin``; False for NaN points."""
     edges = np.roll(corners, -1, axis=0) - corners
-    normals = np.column_stack([edges[:, 1], -edges[:, 0]]) / np.linalg.norm(edges, axis=1)[:, None]
+    length = np.linalg.norm(edges, axis=1)
+    if not (length > 0).all():  # a plate without area in this plane (seen edge-on, e.g. a Y-up file): no point in it
+        return np.zeros(points.shape[0], dtype=bool)
+    normals = np.column_stack([edges[:, 1], -edges[:, 0]]) / length[:, None]
     if np.sum((corners.mean(axis=0) - corners) * normals, axis=1).mean() < 0:
         normals = -normals  # normals point inwards
     depth = np.einsum("kcd,cd->kc", points[:, None, :] - corners[None, :, :], normals)

@@ -5,8 +5,8 @@ Three guarantees, for every file gaitcli writes:
 * **In full or not at all** (:func:`atomic_path`): the output is written to a
   temporary ``.NAME.PID.XXXXXXXX.part`` file in the target directory and
   renamed into place only when it is complete.  A ``.part`` file left by a
-  killed run (its PID no longer alive) is removed by the next write of the
-  same target.
+  killed run (its PID no longer alive) is removed by the next write into the
+  same folder.
 * **Only from a run that finishes** (:func:`output_transaction`): inside a
   transaction (the CLI opens one per command) every replaced file is kept as a
   hard link until the run ends; when the run fails (an exception, or a
@@ -105,23 +105,31 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
+def _part_pid(name: str) -> int | None:
+    """The writer's PID of a temporary name ``.NAME.PID.XXXXXXXX.part`` of :func:`atomic_path`, else None."""
+    if not (name.startswith(".") and name.endswith(".part")):
+        return None
+    parts = name[1:-len(".part")].rsplit(".", 2)
+    if len(parts) != 3 or not parts[0] or not parts[1].isdigit() or not parts[2].replace("_", "").isalnum():
+        return None
+    return int(parts[1])
+
+
 def remove_stale_parts(target: str | Path) -> list[Path]:
-    """Remove ``.part`` files of ``target`` whose writing process is gone; returns them.
+    """Remove the ``.part`` files in ``target``'s folder whose writing process is gone; returns them.
 
     Only names of the form ``.NAME.PID.XXXXXXXX.part`` written by
-    :func:`atomic_path` are considered; a live PID (this host) keeps its file.
+    :func:`atomic_path` are considered, for any target in the folder (a run
+    killed while writing one output is cleaned up by the next run that writes
+    any output there); a live PID (this host) keeps its file.
     """
     target = Path(target)
     directory = target.parent if str(target.parent) else Path(".")
-    prefix = _part_prefix(target)
     removed = []
     with contextlib.suppress(OSError):
         for entry in os.scandir(directory):
-            name = entry.name
-            if not (name.startswith(prefix) and name.endswith(".part")):
-                continue
-            pid = name[len(prefix):].split(".", 1)[0]
-            if pid.isdigit() and int(pid) != os.getpid() and not _pid_alive(int(pid)):
+            pid = _part_pid(entry.name)
+            if pid is not None and pid != os.getpid() and not _pid_alive(pid):
                 with contextlib.suppress(OSError):
                     os.unlink(entry.path)
                     removed.append(Path(entry.path))

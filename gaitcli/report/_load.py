@@ -34,8 +34,9 @@ def parse_score_line(text: str, *, file: str, line: int) -> SubjectScore | NotAs
     """
     try:
         row = json.loads(text)
-    except (json.JSONDecodeError, RecursionError) as exc:
-        msg = f"{exc.msg} at column {exc.colno}" if isinstance(exc, json.JSONDecodeError) else "nested too deeply"
+    except (json.JSONDecodeError, RecursionError, ValueError) as exc:  # ValueError: a number of > 4300 digits
+        msg = (f"{exc.msg} at column {exc.colno}" if isinstance(exc, json.JSONDecodeError)
+               else "nested too deeply" if isinstance(exc, RecursionError) else "a number with too many digits")
         raise GaitDataError(
             f"not valid JSON ({msg}); expected one JSON object per line as written by gait score --format json",
             file=file, where=f"line {line}",
