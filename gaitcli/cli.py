@@ -459,6 +459,8 @@ def analyse_files(files, side: str, pipeline, label: str, backend, *, context_si
             continue
         for note in lc.leg.notes:
             err.print(f"gait: note: {lc.item.path}: {lc.leg.side}: {note}", markup=False)
+        if (note := lc.events_note()) is not None:
+            err.print(f"gait: note: {note}", markup=False)
         if (note := lc.no_cycles_note()) is not None:
             err.print(f"gait: {note}", markup=False)
     return legs, failures

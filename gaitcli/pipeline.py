@@ -24,7 +24,8 @@ from gaitcli.cycles import Cycle, CycleBounds, cycle_parameters, segment_cycles,
 from gaitcli.dataset import InputFile
 from gaitcli.errors import GaitDataError, GaitUsageError
 from gaitcli.events import (
-    DETECTORS, KINEMATIC, AutoEvents, CalibratedEvents, EventCalibration, GaitEvents, describe_method, detect_with,
+    DETECTORS, KINEMATIC, AutoEvents, CalibratedEvents, CheckedEvents, EventCalibration, GaitEvents, choose_checked,
+    describe_method, detect_with, forward_foot, walking_excursion,
 )
 from gaitcli.kinematics import DerivativeFilter, LegKinematics, leg_kinematics
 from gaitcli.phases import ContactPhases, EqualPhases, PhasedCycle, PhaseModel, TableIIPhases, assign_phases
@@ -39,7 +40,7 @@ MAX_EQUAL_PHASES = 20
 #: Columns every cycles table has, in order (``phase2_s..phaseK_s`` follow ``duration_s``).
 CYCLE_COLUMNS = (
     "file", "subject", "side", "cycle", "start_s", "end_s", "duration_s", "toe_off_s", "stance_pct",
-    "cadence_spm", "stride_length_m", "speed_mps", "events", "phase_rule", "accepted", "reason",
+    "cadence_spm", "stride_length_m", "speed_mps", "events", "events_check", "phase_rule", "accepted", "reason",
     "stride_time_si_pct", "stance_si_pct",
 )
 
@@ -305,16 +306,68 @@ class Pipeline:
         """Events of one leg with this pipeline's detector and offset."""
         return detect_with(self.events, leg, offset_frames=self.event_offset_frames)
 
-    def analyse_leg(self, item: InputFile, leg: LegKinematics) -> "LegCycles":
-        """Detect events, segment cycles and assign phases for one leg."""
-        events = self.detect(leg)
+    def analyse_leg(self, item: InputFile, leg: LegKinematics, checked: CheckedEvents | None = None) -> "LegCycles":
+        """Detect events (or take ``checked`` ones), segment cycles and assign phases for one leg.
+
+        With ``checked`` (:meth:`check_events`) the cycles of events that
+        failed their check are rejected with the reason (``auto``; a named
+        detector's are kept, marked in ``events_check``), and every cycle whose
+        foot does not move fore and aft as in walking
+        (:func:`gaitcli.events.walking_excursion`) is rejected as not walking.
+        """
+        events = self.detect(leg) if checked is None else checked.events
         cycles = segment_cycles(leg, events, self.bounds)
+        if checked is not None:
+            cycles = _plausible(leg, cycles, checked)
         labels, cycles, phased = assign_phases(leg, cycles, self.phases)
-        return LegCycles(item, leg, events, cycles, labels, phased, self.derivative.window_frames(leg.rate_hz))
+        return LegCycles(item, leg, events, cycles, labels, phased, self.derivative.window_frames(leg.rate_hz),
+                         checked)
+
+    def attempts(self) -> list:
+        """The event sources :meth:`check_events` tries, in order: this pipeline's detector, and for ``auto``
+        every kinematic detector after the one ``auto`` uses (:data:`gaitcli.events.AUTO_ORDER`)."""
+        def attempt(detector):
+            return lambda leg: self.detect(leg) if detector is self.events else (
+                detect_with(detector, leg, offset_frames=self.event_offset_frames) if detector.available(leg) else None)
+
+        attempts = [attempt(self.events)]
+        if isinstance(self.events, AutoEvents):
+            attempts += [attempt(DETECTORS[name]()) for name in KINEMATIC]
+        return attempts
+
+    def check_events(self, legs: list[LegKinematics]) -> dict[str, CheckedEvents]:
+        """Each leg's events of one recording, checked with the other leg's (:func:`gaitcli.events.choose_checked`).
+
+        ``auto`` moves to the next detector when a detector's events fail (and
+        rejects the cycles when every one fails); a named detector's events
+        stay, their cycles marked as failing in their rows and on stderr.
+        """
+        return choose_checked(legs, self.attempts(), named=not isinstance(self.events, AutoEvents))
 
     def analyse_file(self, item: InputFile, side: str = "both", *, context_side: bool = False) -> "list[LegCycles]":
-        """Read one file once and analyse each requested leg (and the other one, see :meth:`legs`)."""
-        return [self.analyse_leg(item, leg) for leg in self.legs(item, side, context_side=context_side)]
+        """Read one file once and analyse each requested leg (and the other one, see :meth:`legs`).
+
+        The other leg is read in any case when it can be: the event checks
+        compare both legs' initial contacts.
+        """
+        legs = self.legs(item, side, context_side=True)
+        checked = self.check_events(legs)
+        keep = legs if context_side or side == "both" else [leg for leg in legs if leg.side == side]
+        return [self.analyse_leg(item, leg, checked[leg.side]) for leg in keep]
+
+
+def _plausible(leg: LegKinematics, cycles: list[Cycle], checked: CheckedEvents) -> list[Cycle]:
+    """``cycles`` with the accepted ones rejected where the events failed their check or the cycle is not walking."""
+    forward = forward_foot(leg)
+    out = []
+    for c in cycles:
+        if c.accepted:
+            reason = (f"events implausible ({checked.check.source}: {checked.check.reason}"
+                      + (", no other detector passed)" if len(checked.failed) > 1 else ")")
+                      if checked.rejects else walking_excursion(forward, leg.pelvis_fwd, c.start, c.end))
+            c = dataclasses.replace(c, accepted=not reason, reason=reason)
+        out.append(c)
+    return out
 
 
 def sides_of(side: str) -> tuple[str, ...]:
@@ -334,6 +387,11 @@ class LegCycles:
     labels: np.ndarray
     phased: list[PhasedCycle]
     derivative_frames: int = 1
+    checked: CheckedEvents | None = None
+
+    def events_check(self) -> str:
+        """The event check in words (``events checked: stance share, alternation; source velocity``), "" unchecked."""
+        return self.checked.words() if self.checked is not None else ""
 
     @property
     def accepted(self) -> list[Cycle]:
@@ -345,6 +403,11 @@ class LegCycles:
             return None
         return (f"{self.item.path}: {self.leg.side}: no accepted gait cycles (heel strikes found by "
                 f"{self.events.method}: {self.events.heel_strikes.size}; candidate cycles: {len(self.cycles)})")
+
+    def events_note(self) -> str | None:
+        """The stderr line when a source's events failed their check (which, why, what was used), else None."""
+        note = self.checked.note() if self.checked is not None else None
+        return f"{self.item.path}: {self.leg.side}: {note}" if note else None
 
 
 @dataclass(frozen=True)
@@ -387,7 +450,7 @@ def cycles_table(legs: list[LegCycles], n_phases: int):
     accepted): ``file, subject, side, cycle, start_s, end_s, duration_s,
     phase2_s..phaseK_s`` (phase start times, blank for rejected cycles),
     ``toe_off_s, stance_pct, cadence_spm, stride_length_m, speed_mps, events,
-    phase_rule`` (which rule set each phase boundary, e.g. ``table2+table2`` or
+    events_check`` (:meth:`LegCycles.events_check`), ``phase_rule`` (which rule set each phase boundary, e.g. ``table2+table2`` or
     ``fallback:most-posterior+table2``, :attr:`gaitcli.phases.PhasedCycle.rules`),
     ``accepted, reason``, and the file's left/right symmetry indices
     ``stride_time_si_pct, stance_si_pct`` (blank with one side).
@@ -420,6 +483,7 @@ def cycles_table(legs: list[LegCycles], n_phases: int):
                 stride_length_m=params.stride_length_m,
                 speed_mps=params.speed_mps,
                 events=lc.events.cycle_source(c.start, c.end),
+                events_check=lc.events_check(),
                 phase_rule=rules.get(c.number, ""),
                 accepted=c.accepted,
                 reason=c.reason,

@@ -271,13 +271,15 @@ FIELDS: dict[str, tuple[Callable[[Any], bool], str]] = {
     "file_sha256": (lambda v: isinstance(v, list) and all(_is_sha256(x) for x in v), "a list of SHA-256 digests"),
     "pipeline": (lambda v: isinstance(v, dict), "the settings object of the model (events, phases, filter)"),
     "gait": (lambda v: isinstance(v, dict), "the cycles' curves and parameters written by gait score"),
+    # issue #34: optional (rows written before it load unchanged)
+    "events_check": (lambda v: isinstance(v, str), "the event check in words (a string)"),
     "model_sha256": (_is_sha256, "the model's SHA-256 (64 hex digits)"),
     "version": (lambda v: isinstance(v, str), "the gaitcli version string"),
     # issue #22: optional (rows written before it load unchanged); checked by PersonalReference.from_json
     "personal": (lambda v: v is None or isinstance(v, dict), "the personal healthy reference object (or absent)"),
 }
 #: Keys of :data:`FIELDS` a row may omit.
-OPTIONAL_FIELDS = frozenset({"personal"})
+OPTIONAL_FIELDS = frozenset({"personal", "events_check"})
 
 
 @dataclass(frozen=True, eq=False, kw_only=True)
@@ -297,6 +299,10 @@ class ScoreRow:
     gait : GaitSummary
         What the report shows of the recordings.
     model_sha256, version : str
+    events_check : str
+        The plausibility check of the events of the scored legs
+        (:meth:`gaitcli.pipeline.LegCycles.events_check`; distinct texts joined
+        by `` | ``; "" in rows written before it).
     """
 
     subject: str
@@ -309,6 +315,7 @@ class ScoreRow:
     gait: GaitSummary
     model_sha256: str = ""
     version: str = __version__
+    events_check: str = ""
 
 
 @dataclass(frozen=True, eq=False, kw_only=True)
@@ -389,7 +396,8 @@ class SubjectScore(ScoreRow):
             "constraint_theta_deg": list(self.constraint_theta_deg),
             "constraint_ci_deg": list(self.constraint_ci_deg), "identifiable": list(self.identifiable),
             "files": list(self.files), "file_sha256": list(self.file_sha256), "pipeline": self.pipeline,
-            "gait": self.gait.to_json(), "model_sha256": self.model_sha256, "version": self.version,
+            "gait": self.gait.to_json(), "events_check": self.events_check, "model_sha256": self.model_sha256,
+            "version": self.version,
         }
         if self.personal is not None:
             out["personal"] = self.personal.to_json()
@@ -443,6 +451,7 @@ class SubjectScore(ScoreRow):
             identifiable=tuple(row["identifiable"]),
             files=tuple(row["files"]), file_sha256=tuple(row["file_sha256"]), pipeline=row["pipeline"], gait=gait,
             model_sha256=row["model_sha256"], version=row["version"], personal=personal,
+            events_check=row.get("events_check", ""),
         )
 
 
@@ -465,7 +474,7 @@ NOT_ASSESSABLE = "not assessable"
 #: Keys of a "not assessable" row, with (check, what is expected).
 NOT_ASSESSABLE_FIELDS: dict[str, tuple[Callable[[Any], bool], str]] = {
     key: FIELDS[key] for key in ("subject", "side", "group", "n_cycles", "files", "file_sha256", "pipeline", "gait",
-                                 "model_sha256", "version")
+                                 "events_check", "model_sha256", "version")
 } | {
     "label": (lambda v: v == NOT_ASSESSABLE, f'"{NOT_ASSESSABLE}"'),
     "reason": (lambda v: isinstance(v, str) and bool(v), "a non-empty string"),
@@ -498,7 +507,7 @@ class NotAssessable(ScoreRow):
             "subject": self.subject, "side": self.side, "group": self.group, "label": self.label,
             "reason": self.reason, "advice": self.advice, "n_cycles": self.n_cycles, "files": list(self.files),
             "file_sha256": list(self.file_sha256), "pipeline": self.pipeline, "gait": self.gait.to_json(),
-            "model_sha256": self.model_sha256, "version": self.version,
+            "events_check": self.events_check, "model_sha256": self.model_sha256, "version": self.version,
         })
 
     @classmethod
@@ -515,7 +524,7 @@ class NotAssessable(ScoreRow):
         return cls(subject=row["subject"], side=row["side"], group=row["group"], n_cycles=row["n_cycles"],
                    reason=row["reason"], advice=row["advice"], files=tuple(row["files"]),
                    file_sha256=tuple(row["file_sha256"]), pipeline=row["pipeline"], gait=gait,
-                   model_sha256=row["model_sha256"], version=row["version"])
+                   model_sha256=row["model_sha256"], version=row["version"], events_check=row.get("events_check", ""))
 
 
 def _check_fields(row, fields: dict, file: str, line: int) -> None:
@@ -590,8 +599,8 @@ def load_model(path: str | Path, side: str | None = None) -> ReferenceModel:
 
 
 def score_subject(model: ReferenceModel, samples: Samples, *, subject: str, side: str, group: str = "",
-                  gait: GaitSummary | None = None, files: tuple[str, ...] = (), file_sha256: tuple[str, ...] = (),
-                  model_sha256: str = "", n_boot: int = 500, seed: int = 0,
+                  gait: GaitSummary | None = None, events_check: str = "", files: tuple[str, ...] = (),
+                  file_sha256: tuple[str, ...] = (), model_sha256: str = "", n_boot: int = 500, seed: int = 0,
                   rate_hz: float | None = None) -> SubjectScore:
     """Score one subject and side against a fitted reference model (module docstring).
 
@@ -647,6 +656,7 @@ def score_subject(model: ReferenceModel, samples: Samples, *, subject: str, side
         constraint_theta_deg=tuple(model.constraint_[k].theta_deg for k in apd.phases),
         constraint_ci_deg=tuple(r.constraint_ci_deg for r in ident), identifiable=tuple(r.identifiable for r in ident),
         files=tuple(files), file_sha256=tuple(file_sha256), pipeline=model.pipeline.to_dict(), gait=gait,
+        events_check=events_check,
         model_sha256=model_sha256,
         personal=None if rate_hz is None else personal_reference(samples, model.constraint_, model.policy_.predict,
                                                                  np.asarray(model.curves_["mean"]), rate_hz,
@@ -712,6 +722,10 @@ class ScoreTask:
     def files(self) -> tuple[str, ...]:
         return tuple(sorted({str(lc.item.path) for lc in self.legs}))
 
+    def events_check(self) -> str:
+        """The scored legs' event checks in words, distinct texts joined by `` | ``."""
+        return " | ".join(sorted({lc.events_check() for lc in self.legs} - {""}))
+
     def gait(self) -> GaitSummary:
         return GaitSummary.from_legs(self.legs, self.context, self.side, self.model.n_phases_)
 
@@ -733,14 +747,15 @@ class ScoreTask:
         row = NotAssessable(subject=self.subject, side=self.side, group=self.group,
                             n_cycles=sum(len(lc.accepted) for lc in self.legs), reason=reason, advice=advice,
                             files=files, file_sha256=tuple(sha256_file(f) for f in files),
-                            pipeline=self.model.pipeline.to_dict(), gait=self.gait(), model_sha256=self.model_sha256)
+                            pipeline=self.model.pipeline.to_dict(), gait=self.gait(), model_sha256=self.model_sha256,
+                            events_check=self.events_check())
         return _Ready(row)
 
     def __call__(self) -> SubjectScore:
         files = self.files
         samples = collect_samples(self.legs)  # its rate_hz: the legs' one frame rate, else None (no personal)
         return score_subject(self.model, samples, subject=self.subject, side=self.side,
-                             group=self.group, gait=self.gait(), files=files,
+                             group=self.group, gait=self.gait(), events_check=self.events_check(), files=files,
                              file_sha256=tuple(sha256_file(f) for f in files), model_sha256=self.model_sha256,
                              seed=self.seed, rate_hz=samples.rate_hz)
 

@@ -1052,6 +1052,22 @@ def simulate_trial(
                            pattern=pattern)[0]  # fmt: skip
 
 
+def stepping_in_place(trial: SimulatedTrial) -> SimulatedTrial:
+    """A simulated trial turned into stepping in place: the pelvis stays, the thigh lifts with the knee.
+
+    Per leg, hip flexion = knee flexion / 2 + 3 deg: the ankle, ``L1 sin(hip) - L2 sin(knee - hip)`` ahead of
+    the hip, stays under it as the foot rises (real stepping in place: 0.06-0.13 m fore and aft); the
+    walker's own timing and contacts; the pelvis does not travel (walking speed 0).
+    """
+    legs = {}
+    for side in ("left", "right"):
+        s = getattr(trial, side)
+        knee = s.knee_flexion_deg
+        x = np.deg2rad(np.column_stack([0.5 * knee + 3.0 - 90.0, -knee]))
+        legs[side] = replace(s, x=x)
+    return replace(trial, walking_speed_m_s=0.0, **legs)
+
+
 def walking_speed(trial: SimulatedTrial) -> float:
     """Pelvis speed that keeps the stance foot roughly planted, m/s.
 

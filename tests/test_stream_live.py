@@ -100,8 +100,9 @@ def stream_to_live(model: Path, path: Path, *live_args: str) -> list[dict]:
 
 
 def score_rows(model: Path, path: Path) -> dict:
-    out = cli("score", str(model), str(path), "--format", "json", "--jobs", "1")
-    return {r["side"]: r for r in map(json.loads, out.splitlines())}
+    result = CliRunner().invoke(app, ["score", str(model), str(path), "--format", "json", "--jobs", "1"])
+    assert result.exit_code == 0, result.output
+    return {r["side"]: r for r in map(json.loads, result.stdout.splitlines())}  # stderr has the event-check notes
 
 
 def test_replay_carries_the_mvnx_joint_angles_and_pose(trial):

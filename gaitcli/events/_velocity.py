@@ -39,6 +39,27 @@ def ground_velocity(velocities: np.ndarray, bin_m_s: float = 0.05) -> float:
     return float(np.median(v[np.abs(v - centre) <= bin_m_s]))
 
 
+def foot_speed(leg: LegKinematics, *, cutoff_hz: float = 10.0, min_speed_m_s: float = 0.1,
+               ground_bin_m_s: float = 0.05) -> np.ndarray | None:
+    """Speed of the slower of heel and toe relative to the ground per frame, as a share of the walking speed.
+
+    Steps 1-2 of :class:`FootVelocityEvents`: forward laboratory positions
+    low-pass filtered at ``cutoff_hz`` and differentiated, the ground velocity
+    (:func:`ground_velocity`) subtracted, divided by the walking speed (median
+    pelvis velocity minus the ground's).  None when the walking speed is below
+    ``min_speed_m_s`` (standing).
+    """
+    dt = 1.0 / leg.rate_hz
+    velocities = np.stack([
+        np.gradient(lowpass(leg.pelvis_fwd + p, leg.rate_hz, cutoff_hz), dt) for p in foot_points(leg)
+    ])
+    ground = ground_velocity(velocities, ground_bin_m_s)
+    walking = float(np.median(np.gradient(lowpass(leg.pelvis_fwd, leg.rate_hz, cutoff_hz), dt))) - ground
+    if abs(walking) < min_speed_m_s:
+        return None
+    return np.abs(velocities - ground).min(axis=0) / abs(walking)
+
+
 @dataclass(frozen=True)
 class FootVelocityEvents:
     """Heel strike when the first of heel and toe comes to rest on the ground, toe-off when the last leaves.
@@ -98,16 +119,11 @@ class FootVelocityEvents:
 
     def contact(self, leg: LegKinematics) -> np.ndarray:
         """Boolean foot contact per frame (step 3 and 4 above)."""
-        dt = 1.0 / leg.rate_hz
-        velocities = np.stack([
-            np.gradient(lowpass(leg.pelvis_fwd + p, leg.rate_hz, self.cutoff_hz), dt) for p in foot_points(leg)
-        ])
-        ground = ground_velocity(velocities, self.ground_bin_m_s)
-        walking = float(np.median(np.gradient(lowpass(leg.pelvis_fwd, leg.rate_hz, self.cutoff_hz), dt))) - ground
-        if abs(walking) < self.min_speed_m_s:
+        speed = foot_speed(leg, cutoff_hz=self.cutoff_hz, min_speed_m_s=self.min_speed_m_s,
+                           ground_bin_m_s=self.ground_bin_m_s)
+        if speed is None:
             return np.zeros(leg.n_frames, dtype=bool)
-        speed = np.abs(velocities - ground).min(axis=0)
-        contact = hysteresis(speed < self.strike_fraction * abs(walking), speed > self.off_fraction * abs(walking))
+        contact = hysteresis(speed < self.strike_fraction, speed > self.off_fraction)
         return debounce(contact, max(int(round(self.min_phase_s * leg.rate_hz)), 1))
 
     def detect(self, leg: LegKinematics) -> GaitEvents:

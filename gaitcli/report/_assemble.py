@@ -73,7 +73,8 @@ def _assessment(row: SubjectScore, info: ModelInfo) -> Assessment:
         headline += " " + _words.OUTSIDE_SPEEDS.format(
             n=row.cycles_outside_reference, total=row.n_cycles + row.cycles_outside_reference, scored=row.n_cycles)
     return Assessment(score=row, phases=phases, headline=headline,
-                      files=tuple(FileRecord(f, h) for f, h in zip(row.files, row.file_sha256)))
+                      files=tuple(FileRecord(f, h) for f, h in zip(row.files, row.file_sha256)),
+                      notes=(row.events_check[:1].upper() + row.events_check[1:],) if row.events_check else ())
 
 
 def _check_rows(rows: list[SubjectScore | NotAssessable], info: ModelInfo) -> None:

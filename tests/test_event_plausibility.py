@@ -1,0 +1,153 @@
+"""Plausibility of events (issue #34): planted event sequences, the real trials' events with swapped sides and
+half-cycle shifts, stepping in place, and simulated walkers whose stance foot slides."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from conftest import real_file
+from gaitcli.dataset import InputFile
+from gaitcli.events import GaitEvents, check_events, walking_excursion
+from gaitcli.events._plausibility import (
+    ALTERNATION, MIN_EXCURSION_M, MIN_PROGRESS_M, STANCE_SHARE, STILL_STANCE, contralateral_shares,
+)
+from gaitcli.io import mvnx_writer, read_recording
+from gaitcli.kinematics import leg_kinematics
+from gaitcli.pipeline import Pipeline
+from gaitcli.simulate import mvnx_frames, simulate_trial, stepping_in_place
+
+STRIDE = 100
+
+
+def planted(start: int, stance: float, n: int = 8, method: str = "velocity") -> GaitEvents:
+    """Initial contacts every STRIDE rows from ``start``, each toe-off ``stance`` of a stride later."""
+    hs = start + STRIDE * np.arange(n)
+    return GaitEvents(hs, (hs + round(stance * STRIDE))[:-1], method)
+
+
+@pytest.fixture(scope="module")
+def treadmill():
+    rec = read_recording(real_file("treadmill_si02_gaitalytics.c3d"))
+    return {side: leg_kinematics(rec, side) for side in ("left", "right")}
+
+
+@pytest.fixture(scope="module")
+def angles_only(treadmill):
+    """A leg without positions, long enough for the planted events (only timing is checked on it)."""
+    return dataclasses.replace(treadmill["left"], foot_rel=None, toe_rel=None, pelvis_fwd=None)
+
+
+@pytest.mark.parametrize(("stance", "other_at", "fails"), [
+    (0.60, 50, ""), (0.30, 50, "stance share 30 %"), (0.85, 50, "stance share 85 %"),
+    (0.60, 5, "other leg's contact at 5 %"), (0.60, 95, "other leg's contact at 95 %"),
+    (0.46, 36, ""), (0.74, 64, ""),
+])
+def test_planted_sequences(angles_only, stance, other_at, fails):
+    """Stance share within 45-75 % and the other leg's contact within 35-65 % of the cycle pass, others fail."""
+    assert STANCE_SHARE == (0.45, 0.75) and ALTERNATION == (0.35, 0.65)
+    check = check_events(angles_only, planted(10, stance), planted(10 + other_at, 0.6))
+    assert check.checked == ("stance share", "alternation")
+    assert check.passed == (not fails) and fails in check.reason
+    assert check.words().startswith("events checked: stance share, alternation; source velocity")
+
+
+def test_contralateral_share_by_hand():
+    events = GaitEvents(np.array([0, 100, 210]), np.array([60, 170]), "zeni")
+    other = GaitEvents(np.array([40, 155, 400]), np.array([]), "zeni")
+    np.testing.assert_allclose(contralateral_shares(events, other), [0.40, 0.50])
+
+
+def test_foot_contacts_are_not_checked(angles_only):
+    check = check_events(angles_only, planted(10, 0.2, method="contacts"), planted(12, 0.2, method="contacts"))
+    assert check.passed and check.checked == () and check.words() == "events checked: none; source contacts"
+
+
+def test_excursion_below_a_walking_range_is_not_walking():
+    """Small foot excursion and no progression: not walking; either one large enough: walking."""
+    assert (MIN_EXCURSION_M, MIN_PROGRESS_M) == (0.2, 0.1)
+    forward = np.concatenate([0.06 * np.sin(np.linspace(0, 2 * np.pi, 100)), 0.3 * np.sin(np.linspace(0, 6, 100))])
+    still, travel = np.zeros(200), np.linspace(0.0, 0.3, 200)
+    for pelvis in (None, still):
+        assert walking_excursion(forward, pelvis, 0, 100).startswith(
+            "not walking: the foot moves 0.12 m fore and aft relative to the pelvis and the pelvis 0.00 m")
+        assert walking_excursion(forward, pelvis, 100, 200) == ""  # a treadmill: excursion 0.6 m
+    assert walking_excursion(forward, travel, 0, 100) == ""  # short steps overground: 0.15 m of progression
+
+
+def test_real_file_events_pass_and_planted_faults_are_caught(treadmill):
+    """The treadmill's file events pass every check; swapped sides and half-cycle shifts are caught."""
+    from gaitcli.events import FileEvents
+
+    events = {side: FileEvents().detect(leg) for side, leg in treadmill.items()}
+    for side, leg in treadmill.items():
+        other = events["right" if side == "left" else "left"]
+        check = check_events(leg, events[side], other)
+        assert check.passed and check.checked == ("stance share", "still foot", "alternation"), check
+        # the other side's events on this leg (both legs' files swapped)
+        swapped = check_events(leg, dataclasses.replace(other, method="file"), events[side])
+        assert not swapped.passed and swapped.reason.startswith("stance foot moves")  # they still alternate
+        # both legs' contacts together (issue #34: within 70 ms): this leg's events as the other leg's too
+        together = check_events(leg, events[side], dataclasses.replace(events[side], heel_strikes=events[side]
+                                                                       .heel_strikes + 5))
+        assert not together.passed and together.reason.startswith("other leg's contact at 4 %")
+        # every event half a cycle later
+        half = int(np.median(np.diff(events[side].heel_strikes))) // 2
+        shift = dataclasses.replace(events[side], heel_strikes=events[side].heel_strikes + half,
+                                    toe_offs=events[side].toe_offs + half)
+        shifted = check_events(leg, shift, other)
+        assert not shifted.passed and "stance foot moves" in shifted.reason
+        speed = float(shifted.reason.split("stance foot moves at ")[1].split(" x")[0])
+        assert speed > 10 * STILL_STANCE
+
+
+def test_real_trials_keep_their_cycles(treadmill):
+    """The treadmill trial keeps its ten cycles per leg, each with the check in its row."""
+    item = InputFile(real_file("treadmill_si02_gaitalytics.c3d"), "SI02")
+    for lc in Pipeline().analyse_file(item):
+        assert len(lc.accepted) == 10 and lc.checked.check.passed and lc.events_note() is None
+        assert lc.events_check() == "events checked: stance share, still foot, alternation; source file"
+
+
+def _write(trial, path, contacts):
+    header, frames = mvnx_frames(trial, contacts=contacts)
+    return mvnx_writer.write_mvnx(path, header, frames)
+
+
+def test_sliding_stance_foot_is_rejected_for_its_events(tmp_path):
+    """A simulated walker without contacts (its stance foot slides): every detector's events fail, so no cycle is
+    accepted (the velocity detector's were accepted at wrong times), and the reason says why."""
+    trial = simulate_trial("S7", 119, n_cycles=6, seed=5)
+    path = _write(trial, tmp_path / "slide.mvnx", contacts=False)
+    for lc in Pipeline().analyse_file(InputFile(path, "S7")):
+        assert not lc.accepted and not lc.checked.check.passed
+        assert [c.source for c in lc.checked.failed] == ["velocity", "highpass", "zeni", "shank", "height"]
+        assert "no detector's events pass" in lc.events_note()
+        assert all(c.reason.startswith("events implausible (velocity: ") or "for walking" in c.reason
+                   or "toe-offs" in c.reason or "gap" in c.reason for c in lc.cycles)
+
+
+def test_named_detector_that_fails_marks_its_cycles(tmp_path):
+    """--events zeni on the sliding walker: its cycles stay as asked, each row and the note say the check failed."""
+    from gaitcli.events import ZeniEvents
+
+    trial = simulate_trial("S4", 119, n_cycles=6, seed=5)
+    path = _write(trial, tmp_path / "slide.mvnx", contacts=False)
+    auto = {lc.leg.side: lc for lc in Pipeline().analyse_file(InputFile(path, "S4"))}
+    for lc in Pipeline(events=ZeniEvents()).analyse_file(InputFile(path, "S4")):
+        assert lc.accepted and [c.source for c in lc.checked.failed] == ["zeni"] and not lc.checked.rejects
+        assert "; failed: " in lc.events_check() and "stance foot moves at " in lc.events_check()
+        assert lc.events_note().endswith("its cycles are used as --events asked, marked in the rows")
+        assert not auto[lc.leg.side].accepted
+
+
+def test_stepping_in_place_is_not_walking_and_walking_is(tmp_path):
+    trial = simulate_trial("S4", 110, n_cycles=6, seed=5)
+    walking = Pipeline().analyse_file(InputFile(_write(trial, tmp_path / "walk.mvnx", True), "S4"))
+    stepping = Pipeline().analyse_file(InputFile(_write(stepping_in_place(trial), tmp_path / "step.mvnx", True), "S4"))
+    for walk, step in zip(walking, stepping):
+        assert len(walk.accepted) == len(walk.cycles) > 0
+        assert len(step.cycles) == len(walk.cycles) and not step.accepted
+        assert all(c.reason.startswith("not walking: the foot moves 0.") for c in step.cycles)
