@@ -155,13 +155,18 @@ def check_events(leg: LegKinematics, events: GaitEvents, other: GaitEvents | Non
         return EventCheck(source, ())
     checked: list[str] = []
     failed: list[str] = []
+
+    def within(name: str, values: np.ndarray, bounds: tuple[float, float], text: str) -> None:
+        """Check that the median of ``values`` lies within ``bounds``; ``text`` names it (``{median}`` in %)."""
+        checked.append(name)
+        median = float(np.median(values))
+        if not bounds[0] <= median <= bounds[1]:
+            failed.append(text.format(median=f"{100 * median:.0f}", lo=f"{100 * bounds[0]:.0f}",
+                                      hi=f"{100 * bounds[1]:.0f}"))
+
     shares = stance_shares(events)
     if shares.size:
-        checked.append("stance share")
-        median = float(np.median(shares))
-        if not STANCE_SHARE[0] <= median <= STANCE_SHARE[1]:
-            failed.append(f"stance share {100 * median:.0f} % (walking {100 * STANCE_SHARE[0]:.0f}-"
-                          f"{100 * STANCE_SHARE[1]:.0f} %)")
+        within("stance share", shares, STANCE_SHARE, "stance share {median} % (walking {lo}-{hi} %)")
         stance = stance_frames(events, leg.n_frames)
         speed = foot_speed(leg) if has_lab_positions(leg) else None
         if speed is not None and stance.any():
@@ -169,14 +174,10 @@ def check_events(leg: LegKinematics, events: GaitEvents, other: GaitEvents | Non
             median = float(np.median(speed[stance]))
             if median > STILL_STANCE:
                 failed.append(f"stance foot moves at {median:.2f} x walking speed (at rest: <= {STILL_STANCE:g})")
-    if other is not None:
-        contra = contralateral_shares(events, other)
-        if contra.size:
-            checked.append("alternation")
-            median = float(np.median(contra))
-            if not ALTERNATION[0] <= median <= ALTERNATION[1]:
-                failed.append(f"other leg's contact at {100 * median:.0f} % of the cycle (alternating: "
-                              f"{100 * ALTERNATION[0]:.0f}-{100 * ALTERNATION[1]:.0f} %)")
+    contra = contralateral_shares(events, other) if other is not None else np.zeros(0)
+    if contra.size:
+        within("alternation", contra, ALTERNATION, "other leg's contact at {median} % of the cycle (alternating: "
+               "{lo}-{hi} %)")
     return EventCheck(source, tuple(checked), "; ".join(failed))
 
 
