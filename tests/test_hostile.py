@@ -829,10 +829,10 @@ def test_no_library_warning_reaches_stderr_unless_debug(tmp_path, base, monkeypa
     rec.write_bytes(base)
     analyse = pipeline.Pipeline.analyse_leg
 
-    def noisy(self, item, leg):
+    def noisy(self, *args):
         np.float64(0.0) / np.float64(0.0)  # RuntimeWarning: invalid value encountered
         warnings.warn("a library's warning", UserWarning)
-        return analyse(self, item, leg)
+        return analyse(self, *args)
 
     monkeypatch.setattr(pipeline.Pipeline, "analyse_leg", noisy)
     for args, expected in ((["cycles", str(rec)], set()), (["--debug", "cycles", str(rec)], {RuntimeWarning, UserWarning})):
