@@ -274,6 +274,8 @@ FIELDS: dict[str, tuple[Callable[[Any], bool], str]] = {
     "file_sha256": (lambda v: isinstance(v, list) and all(_is_sha256(x) for x in v), "a list of SHA-256 digests"),
     "pipeline": (lambda v: isinstance(v, dict), "the settings object of the model (events, phases, filter)"),
     "gait": (lambda v: isinstance(v, dict), "the cycles' curves and parameters written by gait score"),
+    # issue #34: optional (rows written before it load unchanged)
+    "events_check": (lambda v: isinstance(v, str), "the event check in words (a string)"),
     "model_sha256": (_is_sha256, "the model's SHA-256 (64 hex digits)"),
     "version": (lambda v: isinstance(v, str), "the gaitcli version string"),
     # issue #22: optional (rows written before it load unchanged); checked by PersonalReference.from_json
@@ -286,8 +288,8 @@ FIELDS: dict[str, tuple[Callable[[Any], bool], str]] = {
     "kinematics": (lambda v: v is None or isinstance(v, dict), "the kinematic deviation object (or null)"),
 }
 #: Keys of :data:`FIELDS` a row may omit.
-OPTIONAL_FIELDS = frozenset({"personal", "apd_label", "label_reason", "apd_phase_threshold", "kinematics",
-                             "kinematic_label", "kinematic_reason"})
+OPTIONAL_FIELDS = frozenset({"personal", "events_check", "apd_label", "label_reason", "apd_phase_threshold",
+                             "kinematics", "kinematic_label", "kinematic_reason"})
 #: The keys of issue #33, present all together or not at all.
 LABEL_FIELDS = ("apd_label", "label_reason", "apd_phase_threshold", "kinematics")
 
@@ -309,6 +311,10 @@ class ScoreRow:
     gait : GaitSummary
         What the report shows of the recordings.
     model_sha256, version : str
+    events_check : str
+        The plausibility check of the events of the scored legs
+        (:meth:`gaitcli.pipeline.LegCycles.events_check`; distinct texts joined
+        by `` | ``; "" in rows written before it).
     """
 
     subject: str
@@ -321,6 +327,7 @@ class ScoreRow:
     gait: GaitSummary
     model_sha256: str = ""
     version: str = __version__
+    events_check: str = ""
 
 
 @dataclass(frozen=True, eq=False, kw_only=True)
@@ -417,7 +424,8 @@ class SubjectScore(ScoreRow):
             "constraint_theta_deg": list(self.constraint_theta_deg),
             "constraint_ci_deg": list(self.constraint_ci_deg), "identifiable": list(self.identifiable),
             "files": list(self.files), "file_sha256": list(self.file_sha256), "pipeline": self.pipeline,
-            "gait": self.gait.to_json(), "model_sha256": self.model_sha256, "version": self.version,
+            "gait": self.gait.to_json(), "events_check": self.events_check, "model_sha256": self.model_sha256,
+            "version": self.version,
         }
         if self.personal is not None:
             out["personal"] = self.personal.to_json()
@@ -453,6 +461,11 @@ class SubjectScore(ScoreRow):
         apd_label = "abnormal" if row["apd"] > row["threshold"] else "normal"
         kinematics = _check_label(row, apd_label, k, file, where)
         gait = _gait_from_json(row, k, file, line)
+        _check_counts(row, gait, file, line)
+        if row["n_cycles"] > row["n_samples"]:
+            raise GaitDataError(f"n_cycles {_count_text(row['n_cycles'])} is more than n_samples "
+                                f"{_count_text(row['n_samples'])}; every scored cycle has samples",
+                                file=file, where=where)
         personal = _personal_from_json(row, k, file, line)
         return cls(
             subject=row["subject"], side=row["side"], group=row["group"], n_cycles=row["n_cycles"],
@@ -469,6 +482,7 @@ class SubjectScore(ScoreRow):
             apd_label=row.get("apd_label", ""), apd_phase_threshold=tuple(row.get("apd_phase_threshold", ())),
             kinematics=kinematics, files=tuple(row["files"]), file_sha256=tuple(row["file_sha256"]), pipeline=row["pipeline"], gait=gait,
             model_sha256=row["model_sha256"], version=row["version"], personal=personal,
+            events_check=row.get("events_check", ""),
         )
 
 
@@ -530,7 +544,7 @@ NOT_ASSESSABLE = "not assessable"
 #: Keys of a "not assessable" row, with (check, what is expected).
 NOT_ASSESSABLE_FIELDS: dict[str, tuple[Callable[[Any], bool], str]] = {
     key: FIELDS[key] for key in ("subject", "side", "group", "n_cycles", "files", "file_sha256", "pipeline", "gait",
-                                 "model_sha256", "version")
+                                 "events_check", "model_sha256", "version")
 } | {
     "label": (lambda v: v == NOT_ASSESSABLE, f'"{NOT_ASSESSABLE}"'),
     "reason": (lambda v: isinstance(v, str) and bool(v), "a non-empty string"),
@@ -578,7 +592,7 @@ class NotAssessable(ScoreRow):
             "subject": self.subject, "side": self.side, "group": self.group, "label": self.label,
             "reason": self.reason, "advice": self.advice, "n_cycles": self.n_cycles, "files": list(self.files),
             "file_sha256": list(self.file_sha256), "pipeline": self.pipeline, "gait": self.gait.to_json(),
-            "model_sha256": self.model_sha256, "version": self.version,
+            "events_check": self.events_check, "model_sha256": self.model_sha256, "version": self.version,
         }
         if self.kinematics is not None:
             out |= {"kinematic_label": self.kinematic_label, "kinematic_reason": self.kinematic_reason,
@@ -595,13 +609,14 @@ class NotAssessable(ScoreRow):
             raise GaitDataError(f"pipeline malformed ({exc}); expected the settings written by gait score",
                                 file=file, where=f"line {line}: pipeline") from None
         gait = _gait_from_json(row, n_phases, file, line)
+        _check_counts(row, gait, file, line)
         kinematics = _kinematic_only(row, file, f"line {line}")
         return cls(subject=row["subject"], side=row["side"], group=row["group"], n_cycles=row["n_cycles"],
                    reason=row["reason"], advice=row["advice"], kinematics=kinematics,
                    kinematic_label=row.get("kinematic_label", ""), kinematic_reason=row.get("kinematic_reason", ""),
                    files=tuple(row["files"]),
                    file_sha256=tuple(row["file_sha256"]), pipeline=row["pipeline"], gait=gait,
-                   model_sha256=row["model_sha256"], version=row["version"])
+                   model_sha256=row["model_sha256"], version=row["version"], events_check=row.get("events_check", ""))
 
 
 def _kinematic_only(row: dict, file: str, where: str) -> KinematicDeviation | None:
@@ -643,6 +658,25 @@ def _check_fields(row, fields: dict, file: str, line: int) -> None:
                             "expected one per file", file=file, where=where)
 
 
+def _count_text(n: int) -> str:
+    """A count for a message: a number of more than 12 digits is named by its length."""
+    return str(n) if n < 10**12 else f"of {len(str(n))} digits"
+
+
+def _check_counts(row: dict, gait: GaitSummary, file: str, line: int) -> None:
+    """Cycle counts that cannot be true: ``n_cycles`` above the cycles the row carries curves of, or more
+    accepted than candidate cycles (a 400-digit ``n_cycles`` is refused here, like any count no recording had)."""
+    where = f"line {line}"
+    curves = gait.curves.shape[0]
+    if row["n_cycles"] > curves:
+        raise GaitDataError(f"n_cycles {_count_text(row['n_cycles'])} is more than the {curves} accepted cycles whose "
+                            "curves the row carries; expected the count written by gait score", file=file, where=where)
+    if not curves <= gait.n_accepted <= gait.n_candidate:
+        raise GaitDataError(f"gait counts {curves} curves, {_count_text(gait.n_accepted)} accepted and "
+                            f"{_count_text(gait.n_candidate)} candidate cycles; expected curves <= accepted <= "
+                            "candidates", file=file, where=f"{where}: gait")
+
+
 def _gait_from_json(row: dict, n_phases: int, file: str, line: int) -> GaitSummary:
     try:
         return GaitSummary.from_json(row["gait"], n_phases)
@@ -678,8 +712,8 @@ def load_model(path: str | Path, side: str | None = None) -> ReferenceModel:
 
 
 def score_subject(model: ReferenceModel, samples: Samples, *, subject: str, side: str, group: str = "",
-                  gait: GaitSummary | None = None, files: tuple[str, ...] = (), file_sha256: tuple[str, ...] = (),
-                  model_sha256: str = "", n_boot: int = 500, seed: int = 0,
+                  gait: GaitSummary | None = None, events_check: str = "", files: tuple[str, ...] = (),
+                  file_sha256: tuple[str, ...] = (), model_sha256: str = "", n_boot: int = 500, seed: int = 0,
                   rate_hz: float | None = None) -> SubjectScore:
     """Score one subject and side against a fitted reference model (module docstring).
 
@@ -742,6 +776,7 @@ def score_subject(model: ReferenceModel, samples: Samples, *, subject: str, side
         constraint_theta_deg=tuple(model.constraint_[k].theta_deg for k in apd.phases),
         constraint_ci_deg=tuple(r.constraint_ci_deg for r in ident), identifiable=tuple(r.identifiable for r in ident),
         files=tuple(files), file_sha256=tuple(file_sha256), pipeline=model.pipeline.to_dict(), gait=gait,
+        events_check=events_check,
         model_sha256=model_sha256,
         personal=None if rate_hz is None else personal_reference(samples, model.constraint_, model.policy_.predict,
                                                                  np.asarray(model.curves_["mean"]), rate_hz,
@@ -820,6 +855,10 @@ class ScoreTask:
     def files(self) -> tuple[str, ...]:
         return tuple(sorted({str(lc.item.path) for lc in self.legs}))
 
+    def events_check(self) -> str:
+        """The scored legs' event checks in words, distinct texts joined by `` | ``."""
+        return " | ".join(sorted({lc.events_check() for lc in self.legs} - {""}))
+
     def gait(self) -> GaitSummary:
         return GaitSummary.from_legs(self.legs, self.context, self.side, self.model.n_phases_)
 
@@ -847,14 +886,15 @@ class ScoreTask:
                             n_cycles=sum(len(lc.accepted) for lc in self.legs), reason=reason, advice=advice,
                             kinematics=kinematics, kinematic_label=label, kinematic_reason=why,
                             files=files, file_sha256=tuple(sha256_file(f) for f in files),
-                            pipeline=self.model.pipeline.to_dict(), gait=self.gait(), model_sha256=self.model_sha256)
+                            pipeline=self.model.pipeline.to_dict(), gait=self.gait(), model_sha256=self.model_sha256,
+                            events_check=self.events_check())
         return _Ready(row)
 
     def __call__(self) -> SubjectScore:
         files = self.files
         samples = collect_samples(self.legs)  # its rate_hz: the legs' one frame rate, else None (no personal)
         return score_subject(self.model, samples, subject=self.subject, side=self.side,
-                             group=self.group, gait=self.gait(), files=files,
+                             group=self.group, gait=self.gait(), events_check=self.events_check(), files=files,
                              file_sha256=tuple(sha256_file(f) for f in files), model_sha256=self.model_sha256,
                              seed=self.seed, rate_hz=samples.rate_hz)
 
