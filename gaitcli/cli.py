@@ -27,6 +27,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from gaitcli import __version__
 from gaitcli.errors import GaitDataError, GaitError, GaitUsageError
+from gaitcli.settings import CYCLE_S, EVENT_OFFSET_FRAMES, SG_ORDER, SG_WINDOW_S, Range
 
 
 class OneLineGroup(typer.core.TyperGroup):
@@ -289,20 +290,19 @@ def _num(x: float) -> str:
     return str(x) if isinstance(x, int) and abs(x) < 10**12 else f"{x:g}"
 
 
-def in_range(lo: float | None = None, hi: float | None = None, *, unit: str = "", open_lo: bool = False) -> Callable:
-    """A typer callback refusing a value outside ``[lo, hi]`` (``(lo, hi]`` with ``open_lo``), NaN or infinity."""
-    low = "" if lo is None else f"{'more than' if open_lo else 'at least'} {_num(lo)}"
-    high = "" if hi is None else f"at most {_num(hi)}"
-    expected = " and ".join(p for p in (low, high) if p) + (f" {unit}" if unit else "")
+def in_range(lo: "float | Range | None" = None, hi: float | None = None, *, unit: str = "",
+             open_lo: bool = False) -> Callable:
+    """A typer callback refusing a value outside a :class:`gaitcli.settings.Range` (given, or ``[lo, hi]``,
+    ``(lo, hi]`` with ``open_lo``), NaN or infinity."""
+    rng = lo if isinstance(lo, Range) else Range(lo, hi, open_lo=open_lo, unit=unit)
 
     def check(value):
         if value is None:  # an optional option that was not given
             return value
-        bad = (isinstance(value, float) and not math.isfinite(value)) or (
-            lo is not None and (value <= lo if open_lo else value < lo)) or (hi is not None and value > hi)
-        if bad:
-            kind = "a whole number" if isinstance(value, int) else "a finite number"
-            raise typer.BadParameter(f"{_num(value)} is out of range; expected {kind} {expected}")
+        if not rng.contains(value):
+            expected = rng.expected() if isinstance(value, float) or rng.integer else \
+                rng.expected().replace("a finite number", "a whole number", 1)
+            raise typer.BadParameter(f"{_num(value)} is out of range; expected {expected}")
         return value
 
     return check
@@ -398,16 +398,12 @@ def ingest(
 
 EventsOpt = Annotated[Optional[str], typer.Option("--events", help="Event detector: auto (default; file events, else force plates, else contacts, else the most accurate kinematic detector the file allows: velocity, highpass, zeni, shank, height), or one of those by name; parameters as NAME:param=value,... (e.g. zeni:cutoff_hz=5). With --event-calibration the default is the calibration's detector.")]
 CalibrationOpt = Annotated[Optional[Path], typer.Option("--event-calibration", help="Correct the kinematic detector by its bias per side measured with gait calibrate-events (JSON file); stored in the model. Not with --event-offset.")]
-#: Largest ``--event-offset``, frames (8 s at 120 Hz: several gait cycles).
-MAX_EVENT_OFFSET = 1000
-#: Longest ``--max-cycle-s`` / ``--min-cycle-s``, seconds.
-MAX_CYCLE_S = 60.0
-OffsetOpt = Annotated[int, typer.Option("--event-offset", callback=in_range(-MAX_EVENT_OFFSET, MAX_EVENT_OFFSET, unit="frames"), help=f"Constant offset added to every event, in frames (|N| <= {MAX_EVENT_OFFSET}), set by hand and reported as such; a measured bias is --event-calibration.")]
+OffsetOpt = Annotated[int, typer.Option("--event-offset", callback=in_range(EVENT_OFFSET_FRAMES), help=f"Constant offset added to every event, in frames (|N| <= {EVENT_OFFSET_FRAMES.hi:g}), set by hand and reported as such; a measured bias is --event-calibration.")]
 PhasesOpt = Annotated[str, typer.Option("--phases", help="Phase model: table2 (paper Table II, with documented fallbacks), contacts (stance/swing) or equal:K (K <= 20).")]
-MinCycleOpt = Annotated[float, typer.Option("--min-cycle-s", callback=in_range(0, MAX_CYCLE_S, unit="s", open_lo=True), help="Shortest accepted cycle, seconds.")]
-MaxCycleOpt = Annotated[float, typer.Option("--max-cycle-s", callback=in_range(0, MAX_CYCLE_S, unit="s", open_lo=True), help="Longest accepted cycle, seconds.")]
-SgWindowOpt = Annotated[float, typer.Option("--sg-window-s", callback=in_range(0, 5, unit="s", open_lo=True), help="Savitzky-Golay window for u = dq/dt, seconds (more frames than --sg-order).")]
-SgOrderOpt = Annotated[int, typer.Option("--sg-order", callback=in_range(1, 10), help="Savitzky-Golay polynomial order, 1 to 10.")]
+MinCycleOpt = Annotated[float, typer.Option("--min-cycle-s", callback=in_range(CYCLE_S), help="Shortest accepted cycle, seconds.")]
+MaxCycleOpt = Annotated[float, typer.Option("--max-cycle-s", callback=in_range(CYCLE_S), help=f"Longest accepted cycle, seconds (at most {CYCLE_S.hi:g}).")]
+SgWindowOpt = Annotated[float, typer.Option("--sg-window-s", callback=in_range(SG_WINDOW_S), help=f"Savitzky-Golay window for u = dq/dt, seconds (at most {SG_WINDOW_S.hi:g}; more frames than --sg-order).")]
+SgOrderOpt = Annotated[int, typer.Option("--sg-order", callback=in_range(SG_ORDER), help=f"Savitzky-Golay polynomial order, {SG_ORDER.lo:g} to {SG_ORDER.hi:g}.")]
 
 
 def build_pipeline(*, events: str | None = None, calibration: Path | None = None, offset: int = 0,
@@ -425,8 +421,8 @@ def build_pipeline(*, events: str | None = None, calibration: Path | None = None
 
     import math
 
-    if not (math.isfinite(min_s) and math.isfinite(max_s) and 0 < min_s < max_s <= 60):
-        raise GaitUsageError(f"cycle bounds {min_s:g}..{max_s:g} s; expected 0 < --min-cycle-s < --max-cycle-s <= 60")
+    if not min_s < max_s:
+        raise GaitUsageError(f"cycle bounds {min_s:g}..{max_s:g} s; expected --min-cycle-s < --max-cycle-s")
     if calibration is not None and offset:
         raise GaitUsageError("--event-offset with --event-calibration; expected one: the calibration's offsets are "
                              "measured, --event-offset is set by hand")

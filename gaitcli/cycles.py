@@ -15,14 +15,20 @@ import numpy as np
 
 from gaitcli.events import GaitEvents
 from gaitcli.kinematics import SHORTEST_CYCLE_S, LegKinematics
+from gaitcli.settings import CYCLE_S, check, ranged
 
 
 @dataclass(frozen=True)
 class CycleBounds:
-    """Acceptance bounds for a walking cycle (stride) duration, seconds."""
+    """Acceptance bounds for a walking cycle (stride) duration, seconds (``0 < min_s < max_s <= 60``)."""
 
-    min_s: float = SHORTEST_CYCLE_S
-    max_s: float = 2.5
+    min_s: float = ranged(SHORTEST_CYCLE_S, CYCLE_S)
+    max_s: float = ranged(2.5, CYCLE_S)
+
+    def __post_init__(self):
+        check(self)
+        if not self.min_s < self.max_s:
+            raise ValueError(f"cycle bounds {self.min_s:g}..{self.max_s:g} s; expected min_s < max_s")
 
 
 @dataclass(frozen=True)

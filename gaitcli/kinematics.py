@@ -26,6 +26,7 @@ import numpy as np
 
 from gaitcli.errors import GaitDataError
 from gaitcli.recording import CONTACT_LABELS, SIDES, ForcePlate, Recording
+from gaitcli.settings import SG_ORDER, SG_WINDOW_S, check, ranged
 
 #: MVNX joint labels of the hip and knee per side.
 JOINTS = {"left": ("jLeftHip", "jLeftKnee"), "right": ("jRightHip", "jRightKnee")}
@@ -52,13 +53,16 @@ class DerivativeFilter:
     ----------
     window_s : float, default=0.075
         Window length in seconds (rounded to an odd number of frames, at least
-        ``order + 2``); 9 frames at 120 Hz.
+        ``order + 2``); 9 frames at 120 Hz.  More than 0, at most 1 s.
     order : int, default=3
-        Polynomial order.
+        Polynomial order, 1 to 6.
     """
 
-    window_s: float = 0.075
-    order: int = 3
+    window_s: float = ranged(0.075, SG_WINDOW_S)
+    order: int = ranged(3, SG_ORDER)
+
+    def __post_init__(self):
+        check(self)
 
     def window_frames(self, rate_hz: float) -> int:
         """The odd window length in frames for a sampling rate."""

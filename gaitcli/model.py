@@ -34,7 +34,10 @@ from gaitcli.calibration import ALPHA, CycleTable, PredictionLimit, matched_refe
 from gaitcli.identifiability import CohortConstraint, cohort_constraint, phase_identifiability, speed_spread
 from gaitcli.learning import LinearTemplate, NullspacePolicy, RBFTemplate, Step1Options, Step2Share, step2_share
 from gaitcli.parallel import Backend, call, parallel_map
+from gaitcli.cycles import CycleBounds
+from gaitcli.kinematics import DerivativeFilter
 from gaitcli.pipeline import Pipeline
+from gaitcli.settings import declared
 from gaitcli.rbf import MAX_KMEANS_POINTS, RBFBasis
 from gaitcli.samples import Samples, cycle_curves
 from gaitcli.threads import single_threaded_blas
@@ -618,6 +621,17 @@ def _array(arrays: dict, name: str, shape: tuple) -> np.ndarray:
     return a
 
 
+def _declared_settings(meta: dict) -> None:
+    """Every numeric analysis setting of the pipeline within the range its dataclass declares
+    (:mod:`gaitcli.settings`: the same ranges the command line accepts)."""
+    for path, cls in (("params.pipeline.derivative", DerivativeFilter), ("params.pipeline.bounds", CycleBounds),
+                      ("params.pipeline", Pipeline)):
+        for name, rng in declared(cls).items():
+            value = _get(meta, f"{path}.{name}")
+            if not rng.contains(value):
+                raise ModelFieldError(f"{path}.{name}", f"{json.dumps(value)[:40]}; expected {rng.expected()}")
+
+
 def validate_state(meta: dict, arrays: dict[str, np.ndarray]) -> None:
     """Check every field of a model file's state for type, range and shape.
 
@@ -631,16 +645,14 @@ def validate_state(meta: dict, arrays: dict[str, np.ndarray]) -> None:
     if _get(meta, "params.policy_target") not in POLICY_TARGETS:
         raise ModelFieldError("params.policy_target",
                               f"{_get(meta, 'params.policy_target')!r} is not one of {', '.join(POLICY_TARGETS)}")
+    _declared_settings(meta)
     try:
         Pipeline.from_dict(_get(meta, "params.pipeline"))
         Step1Options(**(_get(meta, "params.step1") | {"n_rbf": tuple(_get(meta, "params.step1.n_rbf"))}))
     except (TypeError, ValueError, KeyError, AttributeError) as exc:
         raise ModelFieldError("params", f"settings malformed ({exc})") from None
-    _number(meta, "params.pipeline.derivative.window_s", low=1e-3, high=1.0, positive=True)
-    _number(meta, "params.pipeline.derivative.order", low=1, high=6, integer=True)
-    low = _number(meta, "params.pipeline.bounds.min_s", positive=True, high=60.0)
-    _number(meta, "params.pipeline.bounds.max_s", low=low, high=60.0)
-    _number(meta, "params.pipeline.event_offset_frames", low=-1000, high=1000, integer=True)
+    if not _get(meta, "params.pipeline.bounds.min_s") < _get(meta, "params.pipeline.bounds.max_s"):
+        raise ModelFieldError("params.pipeline.bounds", "expected min_s < max_s")
     _number(meta, "params.alpha", low=1e-4, high=0.49)
     _number(meta, "params.smoothing_s", low=0.0, high=2.0)
     d = _number(meta, "policy.dofs", low=2, high=2, integer=True)

@@ -28,6 +28,7 @@ from gaitcli.events import (
     describe_method, detect_with, forward_foot, walking_excursion,
 )
 from gaitcli.kinematics import DerivativeFilter, LegKinematics, leg_kinematics
+from gaitcli.settings import EVENT_OFFSET_FRAMES, check, ranged
 from gaitcli.phases import ContactPhases, EqualPhases, PhasedCycle, PhaseModel, TableIIPhases, assign_phases
 
 #: Phase model classes by the name stored in model files.
@@ -204,7 +205,7 @@ class Pipeline:
 
     derivative: DerivativeFilter = field(default_factory=DerivativeFilter)
     events: Any = field(default_factory=AutoEvents)
-    event_offset_frames: int = 0
+    event_offset_frames: int = ranged(0, EVENT_OFFSET_FRAMES)
     bounds: CycleBounds = field(default_factory=CycleBounds)
     phases: Any = field(default_factory=TableIIPhases)
 
@@ -237,6 +238,7 @@ class Pipeline:
         )
 
     def __post_init__(self):
+        check(self)
         if isinstance(self.events, CalibratedEvents) and self.event_offset_frames:
             raise ValueError("an event offset set by hand and a calibration; expected one of them")
 

@@ -151,7 +151,7 @@ def test_savgol_matches_scipy_interp_mode(window, order, deriv):
 
 
 def test_savgol_memory_does_not_grow_with_the_window_squared():
-    # --sg-window-s 5 at 4 kHz is a 20001-frame window: a (window, window) weight matrix would be 3.2 GB
+    # a 1 s window at 20 kHz is a 20001-frame window: a (window, window) weight matrix would be 3.2 GB
     import tracemalloc
 
     t = np.linspace(-1, 1, 20001)
