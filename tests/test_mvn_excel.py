@@ -149,7 +149,8 @@ def test_angles_only_workbook_yields_cycles(trial):
     res = invoke("cycles", trial["angles"])
     assert res.exit_code == 0, res.output
     table = pd.read_csv(io.StringIO(res.stdout))
-    assert set(table.events) == {"shank"} and table.accepted.sum() >= 8
+    # detectors that need only angles (shank; height where shank's events fail their check, issue #34)
+    assert set(table.events) <= {"shank", "height"} and table.accepted.sum() >= 8
     res = invoke("cycles", trial["angles"], "--events", "velocity")
     assert res.exit_code == 2 and "needs complete foot and pelvis positions" in res.output
 
