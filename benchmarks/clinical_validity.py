@@ -185,8 +185,11 @@ def to_samples(trial, tmp: Path, *, heading: float, treadmill: bool, noise_seed:
     return {lc.leg.side: collect_samples([lc]) for lc in legs if lc.leg.side in sides}
 
 
-def concat(parts: list[Samples]) -> Samples:
+def concat(parts: list[Samples]) -> Samples | None:
+    """One leg's samples of several trials (None when no trial has any: every cycle rejected)."""
     parts = [p for p in parts if p is not None and p.n]
+    if not parts:
+        return None
     off, cyc = 0, []
     for p in parts:
         cyc.append(p.cycle - p.cycle.min() + off)
@@ -301,12 +304,13 @@ def run_reference(ref_policy: str, seed: int, quick: bool, smoothing_s: float = 
                 problem = assessment_problem(model, S)
                 cyc = cycle_set(S)
                 kd = kinematic_deviation(model, S)
-                row.update(kinematic_abnormal=bool(kd.flagged.any()),
-                           template_abnormal=bool(template.deviation(cyc.curves, cyc.starts, cyc.cadence)
-                                                  .flagged.any()))
-                if problem:  # the APD cannot score it; the joint curves still give a label
+                plain = template.deviation(cyc.curves, cyc.starts, cyc.cadence)
+                row.update(kinematic_abnormal=bool(kd is not None and kd.flagged.any()),
+                           template_abnormal=bool(plain is not None and plain.flagged.any()))
+                if problem:  # the APD cannot score it; the joint curves still give a label when compared
                     row["valid_label"], row["reason"] = "not assessable", problem[0]
-                    row["combined_label"] = "abnormal" if row["kinematic_abnormal"] else "normal"
+                    if kd is not None:
+                        row["combined_label"] = "abnormal" if row["kinematic_abnormal"] else "normal"
                     rows.append(row)
                     continue
                 r = score_subject(model, S, subject=leg["subject"], side=leg["side"], n_boot=cfg["n_boot"])

@@ -15,8 +15,11 @@ excursion (maximum minus minimum over the cycle).
 The speed-matched expectation of every feature (and of every point of the
 curve, for the band drawn in the report) is a weighted linear regression on
 cadence over the training cycles, each training subject weighing one in total:
-``y = a + b (cadence - c0)``.  A new leg's feature ``y*`` at cadence ``c*``
-gets
+``y = a + b (cadence - c0)``.  Each of a new leg's cycles is matched at its
+own cadence and the expectations are averaged like the leg's features (below,
+``a + b (c* - c0)`` stands for that average); cycles more than
+:data:`CADENCE_MARGIN` beyond the training cadences are not compared.  A new
+leg's mean feature ``y*`` gets
 
 ``z = (y* - a - b (c* - c0)) / SE``,
 ``SE^2 = s^2 + var_jack(a + b (c* - c0)) + s_w^2 max(0, 1/n* - 1/n_ref)``,
@@ -139,7 +142,9 @@ class KinematicDeviation:
         The family's false-alarm rate.
     band : MatchedBand
     cadence_range : (float, float)
-        Training cycles' cadence range (a leg outside it is extrapolated).
+        Cadences compared (:attr:`KinematicReference.cadence_range`).
+    n_cycles, cycles_outside : int
+        Cycles compared, and cycles left out for a cadence outside that range.
     """
 
     cadence_spm: float
@@ -153,6 +158,8 @@ class KinematicDeviation:
     alpha: float
     band: MatchedBand
     cadence_range: tuple[float, float]
+    n_cycles: int = 0
+    cycles_outside: int = 0
 
     @property
     def flagged(self) -> np.ndarray:
@@ -186,6 +193,8 @@ class _Line:
 
 #: Weighted cadence SD (steps/min) below which no slope is fitted (every cycle at one pace).
 MIN_CADENCE_SD = 1.0
+#: How far beyond the training cycles' cadences (a share of them) a cycle is still compared.
+CADENCE_MARGIN = 0.05
 
 
 class KinematicReference:
@@ -260,17 +269,21 @@ class KinematicReference:
         slope = self.speed_matched and np.sqrt(np.sum(w * (c - mean) ** 2) / np.sum(w)) >= MIN_CADENCE_SD
         return _Line.fit(c, Y[rows], w, slope)
 
-    def matched(self, cadence_spm: float, n_cycles: int, *, exclude: str | None = None) -> MatchedBand:
-        """The healthy expectation at ``cadence_spm`` for a leg of ``n_cycles`` cycles.
+    def matched(self, cadence_spm, *, exclude: str | None = None) -> MatchedBand:
+        """The healthy expectation of a leg whose cycles walked at ``cadence_spm`` (one value per cycle).
 
-        ``exclude`` leaves one training subject out (the leave-one-subject-out
-        check of :meth:`loso`).
+        Each cycle is matched at its own cadence and the expectations are
+        averaged, as the leg's features are, so a recording at two speeds is
+        compared with the reference at both.  ``exclude`` leaves one training
+        subject out (the leave-one-subject-out check of :meth:`loso`).
         """
+        cadences = np.atleast_1d(np.asarray(cadence_spm, float))
+        n_cycles = cadences.size
         rows = np.flatnonzero([self.legs_[g][0] != exclude for g in self.leg_])
         P, d = self.curves_.shape[1:]
         Y = np.concatenate([self.features_, self.curves_.reshape(self.curves_.shape[0], P * d)], axis=1)
         line = self._fit_rows(rows, Y)
-        pred = line.at(cadence_spm)[0]
+        pred = line.at(cadences).mean(axis=0)
         # spread of the legs' means about the line (each leg one unit)
         legs, local, counts = np.unique(self.leg_[rows], return_inverse=True, return_counts=True)
         leg_mean = np.zeros((legs.size, Y.shape[1]))
@@ -281,7 +294,7 @@ class KinematicReference:
         # jackknife over subjects: the uncertainty of the line at this cadence
         subject_of_row = np.array([self.legs_[g][0] for g in self.leg_[rows]])
         subjects = sorted(set(subject_of_row))
-        preds = np.array([self._fit_rows(rows[subject_of_row != s], Y).at(cadence_spm)[0] for s in subjects])
+        preds = np.array([self._fit_rows(rows[subject_of_row != s], Y).at(cadences).mean(axis=0) for s in subjects])
         n_s = len(subjects)
         var_jack = (n_s - 1) / n_s * np.sum((preds - preds.mean(axis=0)) ** 2, axis=0)
         # pooled cycle-to-cycle variance, for a leg with fewer cycles than the training legs had
@@ -289,20 +302,34 @@ class KinematicReference:
         extra = s2_w * max(0.0, 1.0 / max(n_cycles, 1) - 1.0 / counts.mean())
         se = np.maximum(np.sqrt(s2 + var_jack + extra), 1e-6)  # a floor: identical training legs
         m = self.features_.shape[1]
-        return MatchedBand(float(cadence_spm), pred[m:].reshape(P, d), se[m:].reshape(P, d), pred[:m], se[:m], n_s)
+        return MatchedBand(float(cadences.mean()), pred[m:].reshape(P, d), se[m:].reshape(P, d), pred[:m], se[:m], n_s)
+
+    @property
+    def cadence_range(self) -> tuple[float, float]:
+        """Cadences a cycle may have to be compared: the training cycles' range widened by :data:`CADENCE_MARGIN`."""
+        return float(self.cadence_.min()) * (1 - CADENCE_MARGIN), float(self.cadence_.max()) * (1 + CADENCE_MARGIN)
 
     def deviation(self, curves: np.ndarray, starts_pct: np.ndarray, cadence_spm: np.ndarray, *,
-                  exclude: str | None = None) -> KinematicDeviation:
-        """One leg's cycles (curves (n, P, d), phase starts (n, K), cadence (n,)) against the healthy expectation."""
-        value = np.nanmean(features(curves, starts_pct), axis=0)
-        cadence = float(np.mean(cadence_spm))
-        band = self.matched(cadence, curves.shape[0], exclude=exclude)
+                  exclude: str | None = None) -> KinematicDeviation | None:
+        """One leg's cycles (curves (n, P, d), phase starts (n, K), cadence (n,)) against the healthy expectation.
+
+        Cycles outside :attr:`cadence_range` are left out (the line is not
+        extrapolated far beyond the speeds the reference walked) and counted;
+        None when no cycle is left.
+        """
+        cadence_spm = np.asarray(cadence_spm, float)
+        lo, hi = self.cadence_range
+        inside = (cadence_spm >= lo) & (cadence_spm <= hi)
+        if not inside.any():
+            return None
+        value = np.nanmean(features(curves[inside], starts_pct[inside]), axis=0)
+        band = self.matched(cadence_spm[inside], exclude=exclude)
         z = (value - band.feature_mean) / band.feature_se
-        df = band.n_subjects - 1
         return KinematicDeviation(
-            cadence_spm=cadence, names=self.names, value=value, expected=band.feature_mean, se=band.feature_se, z=z,
-            limit=limit_factor(band.n_subjects, value.size, self.alpha), df=df, alpha=self.alpha, band=band,
-            cadence_range=(float(self.cadence_.min()), float(self.cadence_.max())))
+            cadence_spm=band.cadence_spm, names=self.names, value=value, expected=band.feature_mean,
+            se=band.feature_se, z=z, limit=limit_factor(band.n_subjects, value.size, self.alpha),
+            df=band.n_subjects - 1, alpha=self.alpha, band=band, cadence_range=(lo, hi),
+            n_cycles=int(inside.sum()), cycles_outside=int((~inside).sum()))
 
     def loso(self) -> list[tuple[str, str, KinematicDeviation]]:
         """Each training leg against the others (its subject left out): the healthy false-alarm check."""
@@ -332,6 +359,7 @@ def deviation_to_json(kd: KinematicDeviation, decimals: int = 3) -> dict:
         "cadence_spm": kd.cadence_spm, "cadence_range": list(kd.cadence_range), "names": list(kd.names),
         "value": kd.value.tolist(), "expected": kd.expected.tolist(), "se": kd.se.tolist(), "z": kd.z.tolist(),
         "limit": kd.limit, "df": kd.df, "alpha": kd.alpha, "n_subjects": kd.band.n_subjects,
+        "n_cycles": kd.n_cycles, "cycles_outside": kd.cycles_outside,
         "band_mean": np.round(kd.band.mean.T, decimals).tolist(), "band_sd": np.round(kd.band.sd.T, decimals).tolist(),
     }
 
@@ -370,6 +398,10 @@ def deviation_from_json(d: dict) -> KinematicDeviation:
     lo, hi = (float(v) for v in d["cadence_range"])
     if not (np.isfinite(cadence) and cadence > 0 and 0 < lo <= hi):
         raise ValueError("cadence_spm and cadence_range must be positive, low <= high")
+    n_cycles, outside = d["n_cycles"], d["cycles_outside"]
+    if not all(isinstance(v, int) and not isinstance(v, bool) and 0 <= v < 10**9 for v in (n_cycles, outside)) \
+            or n_cycles < 1:
+        raise ValueError("n_cycles must be a whole number >= 1 and cycles_outside >= 0")
     band = MatchedBand(cadence, mean, sd, arrays["expected"], arrays["se"], n_subjects)
     return KinematicDeviation(cadence, names, arrays["value"], arrays["expected"], arrays["se"], arrays["z"], limit,
-                              df, alpha, band, (lo, hi))
+                              df, alpha, band, (lo, hi), n_cycles, outside)

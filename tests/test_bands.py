@@ -65,7 +65,7 @@ def test_matched_expectation_is_the_weighted_line_and_jackknife():
 
     c_star = 112.0
     full = line(np.ones(len(cad), bool))
-    band = ref.matched(c_star, 5)
+    band = ref.matched(np.full(5, c_star))
     np.testing.assert_allclose(band.feature_mean, full(c_star), rtol=1e-10)
     leg_mean = np.array([F[leg == g].mean(0) for g in range(len(legs))])
     leg_c = np.array([cad[leg == g].mean() for g in range(len(legs))])
@@ -147,6 +147,24 @@ def test_state_round_trip():
     rng = np.random.default_rng(6)
     ref = KinematicReference().fit(*_cohort(rng)[:5])
     again = KinematicReference.from_state(*ref.to_state())
-    a, b = ref.matched(120.0, 3), again.matched(120.0, 3)
+    a, b = ref.matched(np.full(3, 120.0)), again.matched(np.full(3, 120.0))
     np.testing.assert_array_equal(a.feature_mean, b.feature_mean)
     np.testing.assert_array_equal(a.sd, b.sd)
+
+
+def test_each_cycle_is_matched_at_its_own_cadence_and_far_cadences_are_left_out():
+    """A walk at two speeds is compared with the average of the expectations at both; a cycle far outside
+    the reference's cadences is counted, not compared."""
+    rng = np.random.default_rng(7)
+    curves, starts, cad, leg, legs, base = _cohort(rng, n_subjects=8, slope=0.5, cadences=(95.0, 135.0))
+    ref = KinematicReference().fit(curves, starts, cad, leg, legs)
+    two = ref.matched(np.array([100.0, 100.0, 130.0, 130.0]))
+    slow, fast = ref.matched(np.full(2, 100.0)), ref.matched(np.full(2, 130.0))
+    np.testing.assert_allclose(two.feature_mean, 0.5 * (slow.feature_mean + fast.feature_mean), rtol=1e-12)
+    walk = np.array([base + 0.5 * (c - 115.0) for c in (100.0, 130.0, 200.0)])
+    kd = ref.deviation(walk, np.tile([0.0, 60.0, 80.0], (3, 1)), np.array([100.0, 130.0, 200.0]))
+    assert (kd.n_cycles, kd.cycles_outside) == (2, 1)
+    assert not kd.flagged.any()
+    lo, hi = ref.cadence_range
+    assert lo == pytest.approx(cad.min() * 0.95) and hi == pytest.approx(cad.max() * 1.05)
+    assert ref.deviation(walk[2:], np.tile([0.0, 60.0, 80.0], (1, 1)), np.array([200.0])) is None

@@ -187,8 +187,10 @@ def curves(a: Assessment, info: ModelInfo, colour: str = SESSION_COLOURS[0]) -> 
         f"Hip and knee flexion of {a.score.subject} {a.score.side} ({a.title})",
         f"Hip and knee flexion over the gait cycle: {mine.shape[0]} cycles of this person (thin lines), their mean "
         "\u00b1 SD (coloured), over "
-        + (f"what the healthy reference walks at this person's cadence, {kin.cadence_spm:.0f} steps/min, \u00b1 "
-           "the spread of a healthy leg about it (grey)" if kin is not None else "the healthy cohort's mean \u00b1 SD (grey)")
+        + (f"what the healthy reference walks at this person's cadence (each cycle at its own; mean "
+           f"{kin.cadence_spm:.0f} steps/min) \u00b1 the spread of a healthy leg about it (grey)"
+           + (f"; {kin.cycles_outside} cycles at cadences the reference never walked were not compared"
+              if kin.cycles_outside else "") if kin is not None else "the healthy cohort's mean \u00b1 SD (grey)")
         + ". Dashed lines: where this person's phases start (numbers above); dotted grey: the healthy cohort's "
         "phase starts.",
     )
