@@ -510,13 +510,7 @@ def _check_label(row: dict, apd_label: str, n_phases: int, file: str, where: str
     if len(row["apd_phase_threshold"]) != n_phases:
         raise GaitDataError(f"{len(row['apd_phase_threshold'])} apd_phase_threshold values for {n_phases} phases; "
                             "expected one per phase", file=file, where=where)
-    kinematics = None
-    if row["kinematics"] is not None:
-        try:
-            kinematics = deviation_from_json(row["kinematics"])
-        except (KeyError, TypeError, ValueError) as exc:
-            raise GaitDataError(f"kinematics malformed ({type(exc).__name__}: {exc}); expected the output of "
-                                "gait score", file=file, where=f"{where}: kinematics") from None
+    kinematics = None if row["kinematics"] is None else _kinematics_from_json(row["kinematics"], file, where)
     label, _ = label_of(findings(row["apd"], row["threshold"], row["apd_phase"], row["apd_phase_threshold"],
                                  row["phases"], kinematics))
     if row["label"] != label:
@@ -619,6 +613,15 @@ class NotAssessable(ScoreRow):
                    model_sha256=row["model_sha256"], version=row["version"], events_check=row.get("events_check", ""))
 
 
+def _kinematics_from_json(block, file: str, where: str) -> KinematicDeviation:
+    """A row's ``kinematics`` block (:func:`gaitcli.bands.deviation_from_json`), as a one-line data error."""
+    try:
+        return deviation_from_json(block)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise GaitDataError(f"kinematics malformed ({type(exc).__name__}: {exc}); expected the output of gait score",
+                            file=file, where=f"{where}: kinematics") from None
+
+
 def _kinematic_only(row: dict, file: str, where: str) -> KinematicDeviation | None:
     """The kinematic block of a not-assessable row, checked: all of :data:`KINEMATIC_ONLY_FIELDS` or none,
     and a ``kinematic_label`` that follows from the features."""
@@ -628,11 +631,7 @@ def _kinematic_only(row: dict, file: str, where: str) -> KinematicDeviation | No
     if len(present) != len(KINEMATIC_ONLY_FIELDS) or row["kinematics"] is None:
         raise GaitDataError(f"{', '.join(present)} without the other keys of {', '.join(KINEMATIC_ONLY_FIELDS)}; "
                             "expected the output of gait score", file=file, where=where)
-    try:
-        kinematics = deviation_from_json(row["kinematics"])
-    except (KeyError, TypeError, ValueError) as exc:
-        raise GaitDataError(f"kinematics malformed ({type(exc).__name__}: {exc}); expected the output of gait score",
-                            file=file, where=f"{where}: kinematics") from None
+    kinematics = _kinematics_from_json(row["kinematics"], file, where)
     label, _ = label_of(kinematic_findings(kinematics), apd=False)
     if row["kinematic_label"] != label:
         raise GaitDataError(f"kinematic_label {row['kinematic_label']!r} contradicts the kinematic features "
