@@ -141,3 +141,13 @@ def mvnx_factory(tmp_path):
         return make_mvnx(tmp_path / name, **kwargs)
 
     return factory
+
+
+#: Modules that take longest (a minute or more on 2 cores), collected first: ``pytest -n auto --dist loadfile``
+#: (README) hands files to the workers in collection order, so these start at once instead of ending the run alone.
+LONGEST_FIRST = ("test_validation.py", "test_demo.py", "test_install.py", "test_simulate.py", "test_patterns.py")
+
+
+def pytest_collection_modifyitems(items):
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: every other order kept
