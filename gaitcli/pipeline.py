@@ -25,7 +25,7 @@ from gaitcli.dataset import InputFile
 from gaitcli.errors import GaitDataError, GaitUsageError
 from gaitcli.events import (
     DETECTORS, KINEMATIC, AutoEvents, CalibratedEvents, CheckedEvents, EventCalibration, GaitEvents, choose_checked,
-    describe_method, detect_with, forward_foot, walking_excursion,
+    describe_method, detect_with, forward_foot, walking_anywhere, walking_excursion,
 )
 from gaitcli.kinematics import DerivativeFilter, LegKinematics, leg_kinematics
 from gaitcli.settings import EVENT_OFFSET_FRAMES, check, ranged
@@ -296,6 +296,11 @@ class Pipeline:
             raise GaitDataError(
                 f"--sg-window-s {self.derivative.window_s:g} s is {frames} frames at {rec.meta.frame_rate_hz:g} Hz; "
                 f"expected more frames than --sg-order {self.derivative.order}", file=str(item.path))
+        return self.recording_legs(rec, side, context_side=context_side)
+
+    def recording_legs(self, rec, side: str = "both", *, context_side: bool = False) -> list[LegKinematics]:
+        """The two-link kinematics of the requested side(s) of a :class:`gaitcli.recording.Recording` (see
+        :meth:`legs`; ``gait live`` analyses windows of a stream this way)."""
         legs = [leg_kinematics(rec, s, derivative=self.derivative) for s in sides_of(side)]
         if context_side and side != "both":
             try:
@@ -316,14 +321,21 @@ class Pipeline:
         detector's are kept, marked in ``events_check``), and every cycle whose
         foot does not move fore and aft as in walking
         (:func:`gaitcli.events.walking_excursion`) is rejected as not walking.
+        A checked leg without any cycle is rejected as a whole when no stretch
+        of it as long as the longest cycle is walking
+        (:func:`gaitcli.events.walking_anywhere`, :attr:`LegCycles.rejected`).
         """
         events = self.detect(leg) if checked is None else checked.events
         cycles = segment_cycles(leg, events, self.bounds)
+        rejected = ""
         if checked is not None:
             cycles = _plausible(leg, cycles, checked)
+            if not cycles:
+                rejected = walking_anywhere(forward_foot(leg), leg.pelvis_fwd,
+                                            int(math.ceil(self.bounds.max_s * leg.rate_hz)))
         labels, cycles, phased = assign_phases(leg, cycles, self.phases)
         return LegCycles(item, leg, events, cycles, labels, phased, self.derivative.window_frames(leg.rate_hz),
-                         checked)
+                         checked, rejected)
 
     def attempts(self) -> list:
         """The event sources :meth:`check_events` tries, in order: this pipeline's detector, and for ``auto``
@@ -353,20 +365,23 @@ class Pipeline:
         compare both legs' initial contacts.
         """
         legs = self.legs(item, side, context_side=True)
+        return self.analyse_legs(item, legs, "both" if context_side else side)
+
+    def analyse_legs(self, item: InputFile, legs: list[LegKinematics], side: str = "both") -> "list[LegCycles]":
+        """The legs' events checked together (:meth:`check_events`), and the legs of ``side`` analysed."""
         checked = self.check_events(legs)
-        keep = legs if context_side or side == "both" else [leg for leg in legs if leg.side == side]
-        return [self.analyse_leg(item, leg, checked[leg.side]) for leg in keep]
+        return [self.analyse_leg(item, leg, checked[leg.side]) for leg in legs if side in ("both", leg.side)]
 
 
 def _plausible(leg: LegKinematics, cycles: list[Cycle], checked: CheckedEvents) -> list[Cycle]:
-    """``cycles`` with the accepted ones rejected where the events failed their check or the cycle is not walking."""
+    """``cycles`` with the accepted ones rejected where the cycle is not walking or the events failed their check."""
     forward = forward_foot(leg)
     out = []
     for c in cycles:
         if c.accepted:
-            reason = (f"events implausible ({checked.check.source}: {checked.check.reason}"
-                      + (", no other detector passed)" if len(checked.failed) > 1 else ")")
-                      if checked.rejects else walking_excursion(forward, leg.pelvis_fwd, c.start, c.end))
+            reason = walking_excursion(forward, leg.pelvis_fwd, c.start, c.end) or (
+                (f"events implausible ({checked.check.source}: {checked.check.reason}"
+                 + (", no other detector passed)" if len(checked.failed) > 1 else ")")) if checked.rejects else "")
             c = dataclasses.replace(c, accepted=not reason, reason=reason)
         out.append(c)
     return out
@@ -380,7 +395,8 @@ def sides_of(side: str) -> tuple[str, ...]:
 @dataclass(frozen=True)
 class LegCycles:
     """A leg with its events, all candidate cycles, the phase label of every frame, and the derivative
-    filter's window length in frames (``derivative_frames``)."""
+    filter's window length in frames (``derivative_frames``); ``rejected``: why a leg without any cycle is
+    not walking ("" otherwise, :meth:`Pipeline.analyse_leg`)."""
 
     item: InputFile
     leg: LegKinematics
@@ -390,6 +406,7 @@ class LegCycles:
     phased: list[PhasedCycle]
     derivative_frames: int = 1
     checked: CheckedEvents | None = None
+    rejected: str = ""
 
     def events_check(self) -> str:
         """The event check in words (``events checked: stance share, alternation; source velocity``), "" unchecked."""
@@ -404,7 +421,8 @@ class LegCycles:
         if self.accepted:
             return None
         return (f"{self.item.path}: {self.leg.side}: no accepted gait cycles (heel strikes found by "
-                f"{self.events.method}: {self.events.heel_strikes.size}; candidate cycles: {len(self.cycles)})")
+                f"{self.events.method}: {self.events.heel_strikes.size}; candidate cycles: {len(self.cycles)})"
+                + (f": {self.rejected}" if self.rejected else ""))
 
     def events_note(self) -> str | None:
         """The stderr line when a source's events failed their check (which, why, what was used), else None."""

@@ -865,7 +865,8 @@ class ScoreTask:
         """(reason, advice) when the subject cannot be scored, else None."""
         samples = collect_samples(self.legs)
         if samples.n == 0:
-            rejected = Counter(c.reason for lc in self.legs for c in lc.cycles if not c.accepted)
+            rejected = Counter([*(c.reason for lc in self.legs for c in lc.cycles if not c.accepted),
+                                *(f"leg {lc.rejected}" for lc in self.legs if lc.rejected)])
             why = "; ".join(f"{n} {r}" for r, n in sorted(rejected.items(), key=lambda kv: (-kv[1], kv[0])))
             found = sum(lc.events.heel_strikes.size for lc in self.legs)
             return (f"no accepted gait cycles ({found} initial contacts found"

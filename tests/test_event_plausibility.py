@@ -151,3 +151,82 @@ def test_stepping_in_place_is_not_walking_and_walking_is(tmp_path):
         assert len(walk.accepted) == len(walk.cycles) > 0
         assert len(step.cycles) == len(walk.cycles) and not step.accepted
         assert all(c.reason.startswith("not walking: the foot moves 0.") for c in step.cycles)
+
+
+@pytest.mark.parametrize(("heel_strikes", "reason"), [
+    ([], "no initial contacts found"), ([40], "one initial contact found (a cycle needs two)"),
+])
+def test_too_few_contacts_fail_and_auto_moves_on(angles_only, heel_strikes, reason):
+    """A detector with fewer than two initial contacts on a leg (contacts too) fails; the next one is used."""
+    from gaitcli.events import choose_checked
+
+    empty = GaitEvents(np.asarray(heel_strikes, int), np.zeros(0, int), "contacts")
+    assert check_events(angles_only, empty).reason == reason
+    right = dataclasses.replace(angles_only, side="right")
+    good = {"left": planted(10, 0.6, method="zeni"), "right": planted(60, 0.6, method="zeni")}
+    chosen = choose_checked([angles_only, right], [lambda leg: empty if leg.side == "left" else good["right"],
+                                                   lambda leg: good[leg.side]])
+    left = chosen["left"]
+    assert left.check.passed and left.events is good["left"] and [c.reason for c in left.failed] == [reason]
+    assert left.note() == f"events: contacts failed ({reason}); using zeni (events checked: stance share, " \
+                          "alternation; source zeni)"
+    assert left.words().endswith(f"source zeni (after contacts failed: {reason})")
+    assert chosen["right"].check.passed and chosen["right"].failed == ()
+
+
+def test_every_attempt_failing_keeps_the_first_that_found_a_cycle(angles_only):
+    """No events from the first detector, implausible ones from the second: the second's cycles are kept (and
+    rejected), the row text names both."""
+    from gaitcli.events import choose_checked
+
+    bad = planted(10, 0.30, method="zeni")  # stance share 30 %
+    chosen = choose_checked([angles_only], [lambda leg: GaitEvents(np.zeros(0, int), np.zeros(0, int), "velocity"),
+                                            lambda leg: bad])["left"]
+    assert chosen.events is bad and chosen.rejects and chosen.check.reason == "stance share 30 % (walking 45-75 %)"
+    assert chosen.words() == ("events checked: stance share; source zeni; failed: stance share 30 % (walking "
+                              "45-75 %); velocity failed too")
+    assert chosen.note().startswith("events: velocity failed (no initial contacts found), then zeni; no detector")
+
+
+def test_walking_anywhere_bounds_every_window():
+    """The widest fore-aft range over any window: stepping in place (0.12 m, pelvis still) is not walking over
+    any window; one stride of 0.5 m excursion or a pelvis travelling 0.1 m within a window is walking."""
+    from gaitcli.events import walking_anywhere
+
+    t = np.arange(1000)
+    step = 0.06 * np.sin(2 * np.pi * t / 120)
+    assert walking_anywhere(step, np.zeros(1000), 150) == (
+        "not walking: the foot moves 0.12 m fore and aft relative to the pelvis and the pelvis 0.00 m at most over "
+        "any 150 frames (the longest cycle) (walking: at least 0.2 m or 0.1 m; stepping, shuffling or turning on "
+        "the spot)")
+    stride = step.copy()
+    stride[600:660] = 0.25 * np.sin(np.linspace(0, np.pi, 60))  # one window of 0.25 m
+    assert walking_anywhere(stride, None, 150) == ""
+    drift = np.where(t < 500, 0.0, 0.099 * (t - 500) / 149)  # the pelvis progresses 0.099 m per 150 frames
+    assert walking_anywhere(step, drift, 150).startswith("not walking") and walking_anywhere(step, drift, 152) == ""
+    # every cycle of at most the window fails walking_excursion where walking_anywhere rejects the leg
+    assert all(walking_excursion(step, drift, a, a + 150) for a in range(0, 850, 7))
+
+
+def test_stepping_in_place_without_contacts_is_rejected_as_not_walking(tmp_path):
+    """Without footContacts the velocity detector finds no contacts on stepping in place: auto moves on (shank's
+    events pass their checks) and every cycle is rejected as not walking; with --events velocity (no events
+    at all) the leg itself is rejected as not walking, and gait score says so."""
+    from gaitcli.events import FootVelocityEvents
+    from gaitcli.scoring import ScoreTask
+
+    trial = stepping_in_place(simulate_trial("S4", 110, n_cycles=6, seed=5))
+    item = InputFile(_write(trial, tmp_path / "step.mvnx", False), "S4")
+    for lc in Pipeline().analyse_file(item):
+        assert lc.checked.failed[0].source == "velocity" and lc.checked.failed[0].reason == "no initial contacts found"
+        assert lc.events.method == "shank" and len(lc.cycles) >= 4 and not lc.accepted and not lc.rejected
+        assert all(c.reason.startswith("not walking: the foot moves 0.0") for c in lc.cycles)
+        assert "velocity failed (no initial contacts found)" in lc.events_note()
+    for lc in Pipeline(events=FootVelocityEvents()).analyse_file(item):
+        assert lc.cycles == [] and lc.rejected.startswith("not walking: the foot moves 0.0")
+        assert lc.leg.rate_hz == 120 and Pipeline().bounds.max_s == 2.5  # the longest cycle: 300 frames
+        assert lc.rejected.endswith("over any 300 frames (the longest cycle) (walking: at least 0.2 m or 0.1 m; "
+                                    "stepping, shuffling or turning on the spot)")
+        assert lc.no_cycles_note().endswith(f"candidate cycles: 0): {lc.rejected}")
+        reason, _ = ScoreTask(None, [lc], [], "S4", lc.leg.side, "", "", 0).not_assessable_reason(3)
+        assert reason == f"no accepted gait cycles (0 initial contacts found; rejected: 1 leg {lc.rejected})"

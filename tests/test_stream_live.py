@@ -466,3 +466,30 @@ def test_a_stream_without_pose_says_so():
             session.feed(d)
     assert any("no segment pose (type 02" in n for n in session.notes)
     assert session.buffer.stats.frames == 0  # Zeni's events need the pose; nothing is analysed without it
+
+
+def test_live_checks_the_events_as_score_does(setup):
+    """The test walker has no foot contacts and a sliding stance foot (issue #34): with ``--events auto`` every
+    detector's events fail their check, so ``gait score`` accepts no cycle of the file and neither does the live
+    session, each row saying why; the model's named zeni keeps its cycles, marked as failing in ``events_check``."""
+    import dataclasses
+
+    from gaitcli.events import AutoEvents
+
+    _, model, path = setup
+    named = load_pipeline(model)
+    auto = dataclasses.replace(named, pipeline=dataclasses.replace(named.pipeline, events=AutoEvents()))
+    assert not any(lc.accepted for lc in auto.pipeline.analyse_file(InputFile(path, "S4")))
+    datagrams = [d for f in frame_datagrams(read_for_stream(path)) for d in f]
+    session = LiveSession(auto, LiveOptions(subject="S4"))
+    rows = [r for d in datagrams for r in session.feed(d)] + session.finish()
+    assert len(rows) >= 10 and not any(r["accepted"] for r in rows)
+    implausible = [r for r in rows if r["reason"].startswith("events implausible (velocity: ")]
+    assert len(implausible) >= 5 and all(r in implausible or r["reason"].startswith("too short for walking")
+                                         for r in rows)  # as gait score rejects this file's cycles
+    assert all("source velocity; failed: " in r["events_check"] for r in rows)
+    session = LiveSession(named, LiveOptions(subject="S4"))
+    rows = [r for d in datagrams for r in session.feed(d)] + session.finish()
+    assert len(rows) >= 10 and all(r["accepted"] for r in rows)
+    assert all(r["events_check"].startswith("events checked: stance share, still foot, alternation; source zeni; "
+                                            "failed: stance share 8") for r in rows)

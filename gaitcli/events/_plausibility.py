@@ -4,7 +4,9 @@ A detector can be wrong without failing: on a walker whose stance foot slides th
 velocity detector finds contacts half a cycle off, and stepping in place gives
 "cycles" that are not walking.  :func:`check_events` tests the events of one leg,
 given the other leg's events of the same detector, per trial (the medians over
-its cycles, so that one odd step does not decide):
+its cycles, so that one odd step does not decide).  Events with fewer than two
+initial contacts fail first (``no initial contacts found``: no cycle to check),
+whatever their source.  Then:
 
 * ``stance share``: one toe-off between two initial contacts, the median stance
   share within :data:`STANCE_SHARE` (every source);
@@ -29,7 +31,9 @@ every source: the foot's fore-aft excursion relative to the pelvis (positions,
 else the two-link foot from the angles and leg lengths) must reach
 :data:`MIN_EXCURSION_M`, or the pelvis progress :data:`MIN_PROGRESS_M` over the
 cycle (the simulator's severe crouch and stiff-knee walkers step 0.11-0.17 m but
-travel 0.32-0.44 m per cycle).
+travel 0.32-0.44 m per cycle).  :func:`walking_anywhere` is its form for a leg
+where no detector found a cycle: the largest ranges over any stretch as long as
+the longest cycle.
 
 Derivation of the thresholds (``benchmarks/event_plausibility.py``; real
 recordings of ``../shared/data/real``: treadmill SI02 and the six children's
@@ -151,6 +155,9 @@ def stance_frames(events: GaitEvents, n: int) -> np.ndarray:
 def check_events(leg: LegKinematics, events: GaitEvents, other: GaitEvents | None = None) -> EventCheck:
     """Check one leg's events (see the module docstring); ``other``: the other leg's events of the same source."""
     source = events.method
+    if events.heel_strikes.size < 2:  # every source, contacts too: no cycle to use
+        return EventCheck(source, (), "no initial contacts found" if events.heel_strikes.size == 0 else
+                          "one initial contact found (a cycle needs two)")
     if unchecked(source):
         return EventCheck(source, ())
     checked: list[str] = []
@@ -199,10 +206,35 @@ def walking_excursion(forward: np.ndarray, pelvis: np.ndarray | None, start: int
     """
     span = float(np.ptp(forward[start:end])) if end > start else 0.0
     progress = abs(float(pelvis[min(end, pelvis.size - 1)] - pelvis[start])) if pelvis is not None else 0.0
+    return _not_walking(span, progress)
+
+
+def walking_anywhere(forward: np.ndarray, pelvis: np.ndarray | None, window: int) -> str:
+    """Why no stretch of ``window`` rows (the longest cycle) can be a walking cycle, else "".
+
+    The leg-level form of :func:`walking_excursion`, for a leg without a cycle
+    (no detector found initial contacts): the largest fore-aft range of the
+    foot and of the pelvis over any ``window`` consecutive rows.  Each bounds
+    what :func:`walking_excursion` would measure on any cycle of at most
+    ``window`` rows, so a leg this rejects has no walking cycle to find.
+    """
+    from scipy.ndimage import maximum_filter1d, minimum_filter1d  # lazy, as the detectors' scipy
+
+    def widest(x: np.ndarray) -> float:
+        w = max(1, min(int(window), x.size))
+        return float(np.max(maximum_filter1d(x, w, mode="nearest") - minimum_filter1d(x, w, mode="nearest")))
+
+    span = widest(forward) if forward.size else 0.0
+    progress = widest(pelvis) if pelvis is not None and pelvis.size else 0.0
+    return _not_walking(span, progress, f" at most over any {window} frames (the longest cycle)")
+
+
+def _not_walking(span: float, progress: float, within: str = "") -> str:
+    """The not-walking reason for a foot excursion ``span`` and a pelvis progress ``progress`` (m), "" if walking."""
     if span >= MIN_EXCURSION_M or progress >= MIN_PROGRESS_M:
         return ""
     return (f"not walking: the foot moves {span:.2f} m fore and aft relative to the pelvis and the pelvis "
-            f"{progress:.2f} m (walking: at least {MIN_EXCURSION_M:g} m or {MIN_PROGRESS_M:g} m; stepping, "
+            f"{progress:.2f} m{within} (walking: at least {MIN_EXCURSION_M:g} m or {MIN_PROGRESS_M:g} m; stepping, "
             "shuffling or turning on the spot)")
 
 
@@ -213,7 +245,8 @@ class CheckedEvents:
     Attributes
     ----------
     events : GaitEvents
-        The first events that passed, else the first source's events (whose cycles are then rejected).
+        The first events that passed, else the first failed source's events that found a cycle (whose
+        cycles are then rejected).
     check : EventCheck
     failed : tuple of EventCheck
         The sources that failed before ``events`` were chosen (every one tried when none passed).
@@ -248,7 +281,7 @@ class CheckedEvents:
     def words(self) -> str:
         """The ``events_check`` text of a cycle row: the check, and the sources that failed before it."""
         if not self.check.passed:
-            rest = [c.source for c in self.failed[1:]]
+            rest = [c.source for c in self.failed if c is not self.check]
             return self.check.words() + (f"; {', '.join(rest)} failed too" if rest else "")
         tried = "; ".join(f"{c.source} failed: {c.reason}" for c in self.failed)
         return self.check.words() + (f" (after {tried})" if tried else "")
@@ -269,29 +302,32 @@ def choose_checked(legs: list[LegKinematics], attempts: list, *, named: bool = F
     Returns
     -------
     dict
-        Side to :class:`CheckedEvents`.  A leg where every attempt fails keeps
-        the first attempt's events with its failed check, all attempts in
-        ``failed`` (``named``: the detector was named, see :attr:`CheckedEvents.named`).
+        Side to :class:`CheckedEvents`.  An attempt without two initial
+        contacts on a leg fails (``no initial contacts found``).  A leg where
+        every attempt fails keeps the events of the first attempt that found a
+        cycle (else the first attempt's) with their failed check, all attempts
+        in ``failed`` (``named``: the detector was named, see :attr:`CheckedEvents.named`).
     """
     chosen: dict[str, CheckedEvents] = {}
     failed: dict[str, list[EventCheck]] = {leg.side: [] for leg in legs}
-    first: dict[str, GaitEvents] = {}
+    first: dict[str, tuple[GaitEvents, EventCheck]] = {}
     for attempt in attempts:
         found = {leg.side: attempt(leg) for leg in legs}  # every leg: the other one's alternation needs it
         for leg in legs:
             events = found[leg.side]
             if events is None or leg.side in chosen or events.method in {c.source for c in failed[leg.side]}:
                 continue
-            first.setdefault(leg.side, events)
             other = next((found[o.side] for o in legs if o.side != leg.side), None)
             check = check_events(leg, events, other)
             if check.passed:
                 chosen[leg.side] = CheckedEvents(events, check, tuple(failed[leg.side]))
-            else:
-                failed[leg.side].append(check)
+                continue
+            failed[leg.side].append(check)
+            if leg.side not in first or first[leg.side][0].heel_strikes.size < 2 <= events.heel_strikes.size:
+                first[leg.side] = (events, check)
         if len(chosen) == len(legs):
             break
     for leg in legs:
         if leg.side not in chosen and leg.side in first:
-            chosen[leg.side] = CheckedEvents(first[leg.side], failed[leg.side][0], tuple(failed[leg.side]), named)
+            chosen[leg.side] = CheckedEvents(*first[leg.side], tuple(failed[leg.side]), named)
     return chosen

@@ -369,7 +369,7 @@ class LiveSession:
         row = {"type": "cycle", "subject": o.subject, "side": side, "cycle": state.cycles,
                "start_s": int(win["index"][cycle.start]) / self.rate_hz, "end_s": end_index / self.rate_hz}
         row.update(pipe.cycle_summary(lc, cycle))
-        row.update(accepted=accepted, reason=reason, filled_frames=filled,
+        row.update(accepted=accepted, reason=reason, events_check=lc.events_check(), filled_frames=filled,
                    pose_flexion_frames=int(np.count_nonzero(flags & FLEXION_FROM_POSE)), turn_deg=turn,
                    event_shift_frames=shift, event_effect=effect)
         if samples is not None:

@@ -18,7 +18,6 @@ from gaitcli.apd import cohort_policy_difference
 from gaitcli.cycles import cycle_parameters
 from gaitcli.dataset import InputFile, sha256_file
 from gaitcli.errors import GaitUsageError
-from gaitcli.kinematics import leg_kinematics
 from gaitcli.pipeline import LegCycles, Pipeline
 from gaitcli.recording import Recording
 from gaitcli.samples import Samples, collect_samples
@@ -77,9 +76,11 @@ def load_pipeline(path: str | Path) -> LivePipeline:
 
 
 def analyse(pipeline: LivePipeline, rec: Recording, side: str, subject: str) -> LegCycles:
-    """Events, cycles and phases of one leg of a (window of a) recording, as ``gait score`` finds them."""
-    leg = leg_kinematics(rec, side, derivative=pipeline.pipeline.derivative)
-    return pipeline.pipeline.analyse_leg(InputFile(Path(rec.path), subject), leg)
+    """Events, cycles and phases of one leg of a (window of a) recording, as ``gait score`` finds them: the
+    events checked with the other leg's where it can be read (:meth:`gaitcli.pipeline.Pipeline.analyse_legs`;
+    ``auto`` moves to the next detector, cycles that are not walking or whose events fail are rejected)."""
+    legs = pipeline.pipeline.recording_legs(rec, side, context_side=True)
+    return pipeline.pipeline.analyse_legs(InputFile(Path(rec.path), subject), legs, side)[0]
 
 
 def cycle_summary(lc: LegCycles, cycle) -> dict:
