@@ -14,17 +14,19 @@ Prints to stdout:
 2. Stepping in place built from the same walkers (:func:`gaitcli.simulate.stepping_in_place`): accepted and rejected cycles, and
    the reasons.
 3. The real recordings (``--real``): per trial and leg, the statistics the thresholds were derived from and the
-   accepted cycles with and without the checks.
+   accepted cycles with and without the checks; then each kinematic detector's agreement with its second
+   detector (``SECOND_DETECTOR``), as found and with its events half a cycle late.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import gzip
 import json
 import sys
 import tempfile
-from collections import Counter
+from collections import Counter, defaultdict
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -33,8 +35,10 @@ sys.path.insert(0, str(ROOT))
 import numpy as np  # noqa: E402
 
 from gaitcli.dataset import InputFile  # noqa: E402
-from gaitcli.events import forward_foot  # noqa: E402
-from gaitcli.events._plausibility import contralateral_shares, stance_frames, stance_shares  # noqa: E402
+from gaitcli.events import DETECTORS, SECOND_DETECTOR, forward_foot  # noqa: E402
+from gaitcli.events._plausibility import (  # noqa: E402
+    agreement_shares, contralateral_shares, stance_frames, stance_shares,
+)
 from gaitcli.events._velocity import foot_speed  # noqa: E402
 from gaitcli.io import mvnx_writer  # noqa: E402
 from gaitcli.pipeline import Pipeline  # noqa: E402
@@ -93,7 +97,8 @@ def stepping(args, root: Path) -> None:
     print()
 
 
-def real(args, root: Path) -> None:
+def real_files(args, root: Path) -> list[Path]:
+    """The treadmill C3D and the children's walks (decompressed into ``root``) that exist."""
     base = Path(args.real)
     files = [base / "treadmill_si02_gaitalytics.c3d"]
     for gz in sorted(base.glob("biomechzoo_children/*/*.c3d.gz")):
@@ -103,6 +108,40 @@ def real(args, root: Path) -> None:
     files = [f for f in files if f.exists()]
     if not files:
         print(f"(no real recordings in {base})")
+    return files
+
+
+def agreement(files: list[Path]) -> None:
+    """Per detector and its second detector: the per-leg median distance of the second's nearest contact (share
+    of the cycle), the largest single cycle, and the same with every event of the first shifted half a cycle."""
+    pipeline = Pipeline()
+    medians, largest, shifted = defaultdict(list), defaultdict(float), defaultdict(list)
+    for path in files:
+        for leg in pipeline.legs(InputFile(path, path.stem), "both"):
+            for name, second in SECOND_DETECTOR.items():
+                first, other = DETECTORS[name](), DETECTORS[second]()
+                if not (first.available(leg) and other.available(leg)):
+                    continue
+                events, theirs = first.detect(leg), other.detect(leg)
+                share = np.abs(agreement_shares(events, theirs))
+                if not share.size:
+                    continue
+                medians[name].append(float(np.median(share)))
+                largest[name] = max(largest[name], float(share.max()))
+                half = int(np.median(np.diff(events.heel_strikes))) // 2
+                late = dataclasses.replace(events, heel_strikes=events.heel_strikes + half)
+                shifted[name].append(float(np.median(np.abs(agreement_shares(late, theirs)))))
+    print("## Real recordings: agreement with the second detector (share of the cycle)\n")
+    print("| detector | second | legs | per-leg median | largest cycle | half a cycle later |")
+    print("|---|---|---|---|---|---|")
+    for name, values in medians.items():
+        print(f"| {name} | {SECOND_DETECTOR[name]} | {len(values)} | {min(values):.3f}-{max(values):.3f} | "
+              f"{largest[name]:.3f} | {min(shifted[name]):.3f}-{max(shifted[name]):.3f} |")
+    print()
+
+
+def real(files: list[Path]) -> None:
+    if not files:
         return
     pipeline = Pipeline()
     print("## Real recordings: what the thresholds were derived from\n")
@@ -141,7 +180,10 @@ def main() -> None:
         root = Path(tmp)
         held_out(args, root)
         stepping(args, root)
-        real(args, root)
+        files = real_files(args, root)
+        real(files)
+        if files:
+            agreement(files)
 
 
 if __name__ == "__main__":

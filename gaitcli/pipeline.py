@@ -24,8 +24,8 @@ from gaitcli.cycles import Cycle, CycleBounds, cycle_parameters, segment_cycles,
 from gaitcli.dataset import InputFile
 from gaitcli.errors import GaitDataError, GaitUsageError
 from gaitcli.events import (
-    DETECTORS, KINEMATIC, AutoEvents, CalibratedEvents, CheckedEvents, EventCalibration, GaitEvents, choose_checked,
-    describe_method, detect_with, forward_foot, walking_anywhere, walking_excursion,
+    DETECTORS, KINEMATIC, SECOND_DETECTOR, AutoEvents, CalibratedEvents, CheckedEvents, EventCalibration, GaitEvents,
+    choose_checked, describe_method, detect_with, forward_foot, walking_anywhere, walking_excursion,
 )
 from gaitcli.kinematics import DerivativeFilter, LegKinematics, leg_kinematics
 from gaitcli.settings import EVENT_OFFSET_FRAMES, check, ranged
@@ -321,8 +321,9 @@ class Pipeline:
         detector's are kept, marked in ``events_check``), and every cycle whose
         foot does not move fore and aft as in walking
         (:func:`gaitcli.events.walking_excursion`) is rejected as not walking.
-        A checked leg without any cycle is rejected as a whole when no stretch
-        of it as long as the longest cycle is walking
+        A checked leg without an accepted cycle (no detector found contacts,
+        or only cycles rejected for other reasons) is rejected as a whole when
+        no stretch of it as long as the longest cycle is walking
         (:func:`gaitcli.events.walking_anywhere`, :attr:`LegCycles.rejected`).
         """
         events = self.detect(leg) if checked is None else checked.events
@@ -330,7 +331,7 @@ class Pipeline:
         rejected = ""
         if checked is not None:
             cycles = _plausible(leg, cycles, checked)
-            if not cycles:
+            if not any(c.accepted for c in cycles):
                 rejected = walking_anywhere(forward_foot(leg), leg.pelvis_fwd,
                                             int(math.ceil(self.bounds.max_s * leg.rate_hz)))
         labels, cycles, phased = assign_phases(leg, cycles, self.phases)
@@ -341,13 +342,22 @@ class Pipeline:
         """The event sources :meth:`check_events` tries, in order: this pipeline's detector, and for ``auto``
         every kinematic detector after the one ``auto`` uses (:data:`gaitcli.events.AUTO_ORDER`)."""
         def attempt(detector):
-            return lambda leg: self.detect(leg) if detector is self.events else (
-                detect_with(detector, leg, offset_frames=self.event_offset_frames) if detector.available(leg) else None)
+            return lambda leg: self.detect(leg) if detector is self.events else self._available(detector, leg)
 
         attempts = [attempt(self.events)]
         if isinstance(self.events, AutoEvents):
             attempts += [attempt(DETECTORS[name]()) for name in KINEMATIC]
         return attempts
+
+    def _available(self, detector, leg: LegKinematics) -> GaitEvents | None:
+        """The events of ``detector`` on ``leg`` with this pipeline's offset, None where it is not available."""
+        return detect_with(detector, leg, offset_frames=self.event_offset_frames) if detector.available(leg) else None
+
+    def second_events(self, leg: LegKinematics, source: str) -> GaitEvents | None:
+        """The leg's events of the second detector of ``source`` (:data:`gaitcli.events.SECOND_DETECTOR`), for the
+        ``agreement`` check; None when ``source`` has none or it is not available."""
+        name = SECOND_DETECTOR.get(source)
+        return None if name is None else self._available(DETECTORS[name](), leg)
 
     def check_events(self, legs: list[LegKinematics]) -> dict[str, CheckedEvents]:
         """Each leg's events of one recording, checked with the other leg's (:func:`gaitcli.events.choose_checked`).
@@ -356,7 +366,8 @@ class Pipeline:
         rejects the cycles when every one fails); a named detector's events
         stay, their cycles marked as failing in their rows and on stderr.
         """
-        return choose_checked(legs, self.attempts(), named=not isinstance(self.events, AutoEvents))
+        return choose_checked(legs, self.attempts(), named=not isinstance(self.events, AutoEvents),
+                              second=self.second_events)
 
     def analyse_file(self, item: InputFile, side: str = "both", *, context_side: bool = False) -> "list[LegCycles]":
         """Read one file once and analyse each requested leg (and the other one, see :meth:`legs`).
@@ -395,8 +406,8 @@ def sides_of(side: str) -> tuple[str, ...]:
 @dataclass(frozen=True)
 class LegCycles:
     """A leg with its events, all candidate cycles, the phase label of every frame, and the derivative
-    filter's window length in frames (``derivative_frames``); ``rejected``: why a leg without any cycle is
-    not walking ("" otherwise, :meth:`Pipeline.analyse_leg`)."""
+    filter's window length in frames (``derivative_frames``); ``rejected``: why a leg without an accepted
+    cycle is not walking ("" otherwise, :meth:`Pipeline.analyse_leg`)."""
 
     item: InputFile
     leg: LegKinematics

@@ -122,7 +122,7 @@ def test_sliding_stance_foot_is_rejected_for_its_events(tmp_path):
     trial = simulate_trial("S7", 119, n_cycles=6, seed=5)
     path = _write(trial, tmp_path / "slide.mvnx", contacts=False)
     for lc in Pipeline().analyse_file(InputFile(path, "S7")):
-        assert not lc.accepted and not lc.checked.check.passed
+        assert not lc.accepted and not lc.checked.check.passed and not lc.rejected  # it walks
         assert [c.source for c in lc.checked.failed] == ["velocity", "highpass", "zeni", "shank", "height"]
         assert "no detector's events pass" in lc.events_note()
         assert all(c.reason.startswith("events implausible (velocity: ") or "for walking" in c.reason
@@ -148,7 +148,8 @@ def test_stepping_in_place_is_not_walking_and_walking_is(tmp_path):
     walking = Pipeline().analyse_file(InputFile(_write(trial, tmp_path / "walk.mvnx", True), "S4"))
     stepping = Pipeline().analyse_file(InputFile(_write(stepping_in_place(trial), tmp_path / "step.mvnx", True), "S4"))
     for walk, step in zip(walking, stepping):
-        assert len(walk.accepted) == len(walk.cycles) > 0
+        assert len(walk.accepted) == len(walk.cycles) > 0 and not walk.rejected
+        assert step.rejected.startswith("not walking: the foot moves 0.0")
         assert len(step.cycles) == len(walk.cycles) and not step.accepted
         assert all(c.reason.startswith("not walking: the foot moves 0.") for c in step.cycles)
 
@@ -209,9 +210,10 @@ def test_walking_anywhere_bounds_every_window():
 
 
 def test_stepping_in_place_without_contacts_is_rejected_as_not_walking(tmp_path):
-    """Without footContacts the velocity detector finds no contacts on stepping in place: auto moves on (shank's
-    events pass their checks) and every cycle is rejected as not walking; with --events velocity (no events
-    at all) the leg itself is rejected as not walking, and gait score says so."""
+    """Without footContacts the velocity detector finds no contacts on stepping in place: auto moves on (every
+    other detector's events fail too; shank's only by disagreeing with height's) and every cycle of the first
+    that found any (highpass) is rejected as not walking; with --events velocity (no events at all) the leg
+    itself is rejected as not walking, and gait score says so."""
     from gaitcli.events import FootVelocityEvents
     from gaitcli.scoring import ScoreTask
 
@@ -219,8 +221,14 @@ def test_stepping_in_place_without_contacts_is_rejected_as_not_walking(tmp_path)
     item = InputFile(_write(trial, tmp_path / "step.mvnx", False), "S4")
     for lc in Pipeline().analyse_file(item):
         assert lc.checked.failed[0].source == "velocity" and lc.checked.failed[0].reason == "no initial contacts found"
-        assert lc.events.method == "shank" and len(lc.cycles) >= 4 and not lc.accepted and not lc.rejected
-        assert all(c.reason.startswith("not walking: the foot moves 0.0") for c in lc.cycles)
+        assert [c.source for c in lc.checked.failed] == ["velocity", "highpass", "zeni", "shank", "height"]
+        shank = lc.checked.failed[3]
+        assert shank.reason.startswith("height's initial contacts 4") and shank.reason.endswith(
+            " % of the cycle away (agreeing: at most 25 %)")
+        assert lc.events.method == "highpass" and len(lc.cycles) >= 4 and not lc.accepted
+        # its cycles: not walking, or too short (highpass finds two contacts per stride here); the leg: not walking
+        assert all(c.reason.startswith(("not walking: the foot moves 0.0", "too short for walking")) for c in lc.cycles)
+        assert lc.rejected.startswith("not walking: the foot moves 0.0") and lc.rejected in lc.no_cycles_note()
         assert "velocity failed (no initial contacts found)" in lc.events_note()
     for lc in Pipeline(events=FootVelocityEvents()).analyse_file(item):
         assert lc.cycles == [] and lc.rejected.startswith("not walking: the foot moves 0.0")
@@ -230,3 +238,48 @@ def test_stepping_in_place_without_contacts_is_rejected_as_not_walking(tmp_path)
         assert lc.no_cycles_note().endswith(f"candidate cycles: 0): {lc.rejected}")
         reason, _ = ScoreTask(None, [lc], [], "S4", lc.leg.side, "", "", 0).not_assessable_reason(3)
         assert reason == f"no accepted gait cycles (0 initial contacts found; rejected: 1 leg {lc.rejected})"
+
+
+def test_agreement_shares_by_hand():
+    """The second detector's nearest contact per cycle, a share of the cycle wrapped to +-0.5: a contact it
+    missed (a whole cycle away) counts as 0, half a cycle off as +-0.5."""
+    from gaitcli.events._plausibility import agreement_shares
+
+    events = GaitEvents(np.array([0, 100, 200, 300]), np.array([60, 160, 260]), "velocity")
+    close = GaitEvents(np.array([3, 203, 352]), np.zeros(0, int), "zeni")  # misses the contact at 100
+    np.testing.assert_allclose(agreement_shares(events, close), [0.03, 0.03, 0.03])
+    half = GaitEvents(np.array([48, 151, 252]), np.zeros(0, int), "zeni")
+    np.testing.assert_allclose(agreement_shares(events, half), [0.48, -0.49, -0.49])  # 151 is nearer 200 than 252
+    assert agreement_shares(events, GaitEvents(np.zeros(0, int), np.zeros(0, int), "zeni")).size == 0
+
+
+@pytest.mark.parametrize(("offset", "fails"), [(5, ""), (-24, ""), (25, ""), (26, "26 %"), (50, "50 %"), (-30, "30 %")])
+def test_planted_agreement(angles_only, offset, fails):
+    """The second detector's contacts within 25 % of the cycle pass; farther fail (median over cycles)."""
+    from gaitcli.events._plausibility import AGREEMENT, SECOND_DETECTOR
+
+    assert AGREEMENT == 0.25 and SECOND_DETECTOR["velocity"] == "zeni" and SECOND_DETECTOR["shank"] == "height"
+    check = check_events(angles_only, planted(60, 0.6), None, planted(60 + offset, 0.6, method="zeni"))
+    assert check.checked == ("stance share", "agreement") and check.passed == (not fails)
+    if fails:
+        assert check.reason == f"zeni's initial contacts {fails} of the cycle away (agreeing: at most 25 %)"
+
+
+def test_agreement_catches_both_legs_half_a_cycle_off(treadmill):
+    """Angles only (no still-foot check): both legs' shank events half a cycle late still alternate and keep
+    their stance share; only the height detector's contacts, half a cycle away, catch them."""
+    from gaitcli.events import HeightEvents, ShankEvents
+
+    legs = {s: dataclasses.replace(leg, foot_rel=None, toe_rel=None, pelvis_fwd=None) for s, leg in treadmill.items()}
+    shank = {s: ShankEvents().detect(leg) for s, leg in legs.items()}
+    half = int(np.median(np.diff(shank["left"].heel_strikes))) // 2
+    late = {s: dataclasses.replace(e, heel_strikes=e.heel_strikes + half, toe_offs=e.toe_offs + half)
+            for s, e in shank.items()}
+    for side, leg in legs.items():
+        other = "right" if side == "left" else "left"
+        height = HeightEvents().detect(leg)
+        assert check_events(leg, shank[side], shank[other], height).passed
+        assert check_events(leg, late[side], late[other]).passed  # without a second detector: not caught
+        caught = check_events(leg, late[side], late[other], height)
+        assert caught.checked == ("stance share", "alternation", "agreement")
+        assert caught.reason.startswith("height's initial contacts ") and 45 <= int(caught.reason.split()[3]) <= 50

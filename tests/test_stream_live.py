@@ -491,5 +491,5 @@ def test_live_checks_the_events_as_score_does(setup):
     session = LiveSession(named, LiveOptions(subject="S4"))
     rows = [r for d in datagrams for r in session.feed(d)] + session.finish()
     assert len(rows) >= 10 and all(r["accepted"] for r in rows)
-    assert all(r["events_check"].startswith("events checked: stance share, still foot, alternation; source zeni; "
-                                            "failed: stance share 8") for r in rows)
+    assert all(r["events_check"].startswith("events checked: stance share, still foot, alternation, agreement; "
+                                            "source zeni; failed: stance share 8") for r in rows)

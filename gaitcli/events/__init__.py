@@ -63,12 +63,14 @@ from gaitcli.events._kinematic import HeightEvents, ZeniEvents
 from gaitcli.events._velocity import FootVelocityEvents
 from gaitcli.events._recorded import FileEvents, ForcePlateEvents, choose_events
 from gaitcli.events._plausibility import (
-    CheckedEvents, EventCheck, check_events, choose_checked, forward_foot, walking_anywhere, walking_excursion,
+    SECOND_DETECTOR, CheckedEvents, EventCheck, check_events, choose_checked, forward_foot, walking_anywhere,
+    walking_excursion,
 )
 from gaitcli.kinematics import LegKinematics
 
 __all__ = [
-    "AUTO_ORDER", "DEFAULT_LINKS_M", "DETECTORS", "ERROR_COLUMNS", "EVENT_METHODS", "KINEMATIC", "AutoEvents",
+    "AUTO_ORDER", "DEFAULT_LINKS_M", "DETECTORS", "ERROR_COLUMNS", "EVENT_METHODS", "KINEMATIC", "SECOND_DETECTOR",
+    "AutoEvents",
     "CalibratedEvents", "CheckedEvents", "ContactEvents", "EventCheck", "check_events", "choose_checked",
     "forward_foot", "walking_anywhere", "walking_excursion", "ErrorStats", "EventCalibration", "EventDetector",
     "EventOffset", "FileEvents", "FootVelocityEvents", "ForcePlateEvents", "GaitEvents", "HeightEvents",

@@ -18,7 +18,14 @@ whatever their source.  Then:
   evidence, and events half a cycle off or of the other side put "stance" in
   the swing (about 2.3 x the walking speed on the real trials);
 * ``alternation`` (both legs' events of the same source): the other leg's
-  initial contact at :data:`ALTERNATION` of the cycle (median over cycles).
+  initial contact at :data:`ALTERNATION` of the cycle (median over cycles);
+* ``agreement`` (a kinematic detector whose independent second detector,
+  :data:`SECOND_DETECTOR`, finds contacts on the leg): the second detector's
+  nearest initial contact, as a share of the cycle wrapped to +-50 % (a contact
+  it missed lies a whole cycle away and counts as 0), within
+  :data:`AGREEMENT` (median over cycles).  Foot velocity and foot position
+  against the pelvis are different signals, as are the shank's angular
+  velocity and the two-link foot position.
 
 MVNX foot contacts (``contacts``) are not checked: they are the recording
 system's own contact model, and the only ones at hand are the simulator's
@@ -32,8 +39,8 @@ else the two-link foot from the angles and leg lengths) must reach
 :data:`MIN_EXCURSION_M`, or the pelvis progress :data:`MIN_PROGRESS_M` over the
 cycle (the simulator's severe crouch and stiff-knee walkers step 0.11-0.17 m but
 travel 0.32-0.44 m per cycle).  :func:`walking_anywhere` is its form for a leg
-where no detector found a cycle: the largest ranges over any stretch as long as
-the longest cycle.
+without an accepted cycle: the largest ranges over any stretch as long as the
+longest cycle.
 
 Derivation of the thresholds (``benchmarks/event_plausibility.py``; real
 recordings of ``../shared/data/real``: treadmill SI02 and the six children's
@@ -52,12 +59,20 @@ contralateral contact         0.46-0.54    0.35-0.65    both legs' contacts toge
 foot excursion (each cycle)   0.31-0.70 m  >= 0.20 m    stepping in place 0.06-0.13 m
 pelvis progression per cycle  0 (treadmill)  >= 0.10 m  stepping in place <= 0.015 m
                               0.8-1.3 m                 (0.02-0.47 m in 33 s)
+second detector's contact     0.00-0.05    <= 0.25      a half-cycle shift 0.45-0.50
+(velocity~zeni, shank~height)
 ============================  ===========  ===========  ===================================
 
 A cycle is walking when either of the last two holds.
 
 The alternation range is the issue's "roughly 35-65 %"; the others lie between
-the real range and the failure they reject, nearer the failure.
+the real range and the failure they reject, nearer the failure.  The agreement
+(per leg, the median over its cycles; 22-26 legs of the real trials per pair):
+velocity~zeni 0.019-0.044, zeni~velocity 0.019-0.044, highpass~velocity
+0.015-0.046, shank~height and height~shank 0.000-0.024, the largest single
+cycle 0.046; every event of the first detector shifted by half its median cycle
+gives 0.45-0.50.  0.25 is the middle between agreeing and half a cycle off,
+five times the largest real disagreement.
 """
 
 from __future__ import annotations
@@ -81,6 +96,11 @@ ALTERNATION = (0.35, 0.65)
 MIN_EXCURSION_M = 0.20
 #: Smallest pelvis progression over a cycle that makes short steps walking (overground), metres.
 MIN_PROGRESS_M = 0.10
+#: Largest median distance to the second detector's nearest initial contact, share of the cycle.
+AGREEMENT = 0.25
+#: The independent second detector of each kinematic detector (``agreement``; see the module docstring).
+SECOND_DETECTOR = {"velocity": "zeni", "highpass": "velocity", "zeni": "velocity", "shank": "height",
+                   "height": "shank"}
 #: Sources whose events are not checked (see the module docstring).
 UNCHECKED_SOURCES = frozenset({"contacts"})
 
@@ -141,6 +161,19 @@ def contralateral_shares(events: GaitEvents, other: GaitEvents) -> np.ndarray:
     return ((first - hs[:-1]) / (hs[1:] - hs[:-1]))[ok]
 
 
+def agreement_shares(events: GaitEvents, second: GaitEvents) -> np.ndarray:
+    """Per cycle of ``events``, the offset of ``second``'s nearest initial contact from the cycle's, as a share
+    of the cycle wrapped to [-0.5, 0.5] (a contact ``second`` missed, a whole cycle away, counts as 0)."""
+    hs, sh = np.asarray(events.heel_strikes, int), np.asarray(second.heel_strikes, int)
+    if hs.size < 2 or sh.size == 0:
+        return np.zeros(0)
+    at = np.searchsorted(sh, hs[:-1])
+    before, after = sh[np.maximum(at - 1, 0)], sh[np.minimum(at, sh.size - 1)]
+    nearest = np.where(np.abs(after - hs[:-1]) < np.abs(before - hs[:-1]), after, before)
+    share = (nearest - hs[:-1]) / np.diff(hs)
+    return share - np.round(share)
+
+
 def stance_frames(events: GaitEvents, n: int) -> np.ndarray:
     """Boolean stance frames of the complete cycles: from each initial contact to its one toe-off."""
     hs, to = np.asarray(events.heel_strikes, int), np.asarray(events.toe_offs, int)
@@ -152,8 +185,10 @@ def stance_frames(events: GaitEvents, n: int) -> np.ndarray:
     return stance
 
 
-def check_events(leg: LegKinematics, events: GaitEvents, other: GaitEvents | None = None) -> EventCheck:
-    """Check one leg's events (see the module docstring); ``other``: the other leg's events of the same source."""
+def check_events(leg: LegKinematics, events: GaitEvents, other: GaitEvents | None = None,
+                 second: GaitEvents | None = None) -> EventCheck:
+    """Check one leg's events (see the module docstring); ``other``: the other leg's events of the same source,
+    ``second``: this leg's events of the source's second detector (:data:`SECOND_DETECTOR`)."""
     source = events.method
     if events.heel_strikes.size < 2:  # every source, contacts too: no cycle to use
         return EventCheck(source, (), "no initial contacts found" if events.heel_strikes.size == 0 else
@@ -185,6 +220,10 @@ def check_events(leg: LegKinematics, events: GaitEvents, other: GaitEvents | Non
     if contra.size:
         within("alternation", contra, ALTERNATION, "other leg's contact at {median} % of the cycle (alternating: "
                "{lo}-{hi} %)")
+    agree = np.abs(agreement_shares(events, second)) if second is not None else np.zeros(0)
+    if agree.size:
+        within("agreement", agree, (0.0, AGREEMENT), f"{second.method}'s initial contacts {{median}} % of the cycle "
+               "away (agreeing: at most {hi} %)")
     return EventCheck(source, tuple(checked), "; ".join(failed))
 
 
@@ -212,8 +251,9 @@ def walking_excursion(forward: np.ndarray, pelvis: np.ndarray | None, start: int
 def walking_anywhere(forward: np.ndarray, pelvis: np.ndarray | None, window: int) -> str:
     """Why no stretch of ``window`` rows (the longest cycle) can be a walking cycle, else "".
 
-    The leg-level form of :func:`walking_excursion`, for a leg without a cycle
-    (no detector found initial contacts): the largest fore-aft range of the
+    The leg-level form of :func:`walking_excursion`, for a leg without an
+    accepted cycle (no detector found initial contacts, or only cycles
+    rejected for other reasons): the largest fore-aft range of the
     foot and of the pelvis over any ``window`` consecutive rows.  Each bounds
     what :func:`walking_excursion` would measure on any cycle of at most
     ``window`` rows, so a leg this rejects has no walking cycle to find.
@@ -287,7 +327,8 @@ class CheckedEvents:
         return self.check.words() + (f" (after {tried})" if tried else "")
 
 
-def choose_checked(legs: list[LegKinematics], attempts: list, *, named: bool = False) -> dict[str, CheckedEvents]:
+def choose_checked(legs: list[LegKinematics], attempts: list, *, named: bool = False,
+                   second=None) -> dict[str, CheckedEvents]:
     """Per side, the events of the first attempt that passes :func:`check_events`.
 
     Parameters
@@ -298,6 +339,9 @@ def choose_checked(legs: list[LegKinematics], attempts: list, *, named: bool = F
         ``attempt(leg) -> GaitEvents or None`` (None: the source is not available on the leg), in order of
         preference; each is applied to every leg, and a leg's events are checked against the other leg's
         events of the same attempt.
+    second : callable, optional
+        ``second(leg, source) -> GaitEvents or None``: the leg's events of the
+        source's second detector (:data:`SECOND_DETECTOR`) for ``agreement``.
 
     Returns
     -------
@@ -318,7 +362,7 @@ def choose_checked(legs: list[LegKinematics], attempts: list, *, named: bool = F
             if events is None or leg.side in chosen or events.method in {c.source for c in failed[leg.side]}:
                 continue
             other = next((found[o.side] for o in legs if o.side != leg.side), None)
-            check = check_events(leg, events, other)
+            check = check_events(leg, events, other, second(leg, events.method) if second else None)
             if check.passed:
                 chosen[leg.side] = CheckedEvents(events, check, tuple(failed[leg.side]))
                 continue
