@@ -12,7 +12,7 @@ Prints to stdout:
    events reason.  The shares over legs: accepted at true contacts / rejected for its events / accepted at
    wrong times (the acceptance wants the last at 0).
 2. Stepping in place built from the same walkers (:func:`gaitcli.simulate.stepping_in_place`): accepted and rejected cycles, and
-   the reasons.
+   the reasons; ``leg``: the leg rejected as a whole (``LegCycles.rejected``).
 3. The real recordings (``--real``): per trial and leg, the statistics the thresholds were derived from and the
    accepted cycles with and without the checks; then each kinematic detector's agreement with its second
    detector (``SECOND_DETECTOR``), as found and with its events half a cycle late.
@@ -84,8 +84,8 @@ def held_out(args, root: Path) -> None:
 def stepping(args, root: Path) -> None:
     pipeline = Pipeline()
     print("## Stepping in place (simulated)\n")
-    print("| trial | contacts | side | accepted | rejected | reasons |")
-    print("|---|---|---|---|---|---|")
+    print("| trial | contacts | side | accepted | rejected | reasons | leg |")
+    print("|---|---|---|---|---|---|---|")
     for subject in subject_cohort(args.subjects.split(",")):
         trial = stepping_in_place(simulate_trial(subject, 110.0, n_cycles=args.cycles, seed=args.seed))
         for contacts in (True, False):
@@ -93,7 +93,7 @@ def stepping(args, root: Path) -> None:
             for lc in pipeline.analyse_file(InputFile(path, subject.label)):
                 reasons = Counter(c.reason.split(":")[0] for c in lc.cycles if not c.accepted)
                 print(f"| {trial.name} | {contacts} | {lc.leg.side} | {len(lc.accepted)} | "
-                      f"{len(lc.cycles) - len(lc.accepted)} | {dict(reasons)} |")
+                      f"{len(lc.cycles) - len(lc.accepted)} | {dict(reasons)} | {lc.rejected.split(':')[0] or '-'} |")
     print()
 
 

@@ -211,7 +211,8 @@ def test_walking_anywhere_bounds_every_window():
 
 def test_stepping_in_place_without_contacts_is_rejected_as_not_walking(tmp_path):
     """Without footContacts the velocity detector finds no contacts on stepping in place: auto moves on (every
-    other detector's events fail too; shank's only by disagreeing with height's) and every cycle of the first
+    other detector's events fail too: no walking speed over the ground; shank's also disagree with height's)
+    and every cycle of the first
     that found any (highpass) is rejected as not walking; with --events velocity (no events at all) the leg
     itself is rejected as not walking, and gait score says so."""
     from gaitcli.events import FootVelocityEvents
@@ -223,8 +224,8 @@ def test_stepping_in_place_without_contacts_is_rejected_as_not_walking(tmp_path)
         assert lc.checked.failed[0].source == "velocity" and lc.checked.failed[0].reason == "no initial contacts found"
         assert [c.source for c in lc.checked.failed] == ["velocity", "highpass", "zeni", "shank", "height"]
         shank = lc.checked.failed[3]
-        assert shank.reason.startswith("height's initial contacts 4") and shank.reason.endswith(
-            " % of the cycle away (agreeing: at most 25 %)")
+        assert shank.reason.startswith("no walking speed over the ground") and shank.reason.endswith(
+            " % of the cycle away (agreeing: at most 25 %)") and "; height's initial contacts 4" in shank.reason
         assert lc.events.method == "highpass" and len(lc.cycles) >= 4 and not lc.accepted
         # its cycles: not walking, or too short (highpass finds two contacts per stride here); the leg: not walking
         assert all(c.reason.startswith(("not walking: the foot moves 0.0", "too short for walking")) for c in lc.cycles)
@@ -283,3 +284,22 @@ def test_agreement_catches_both_legs_half_a_cycle_off(treadmill):
         caught = check_events(leg, late[side], late[other], height)
         assert caught.checked == ("stance share", "alternation", "agreement")
         assert caught.reason.startswith("height's initial contacts ") and 45 <= int(caught.reason.split()[3]) <= 50
+
+
+def test_feet_that_never_rest_fail_the_still_foot_check(treadmill):
+    """The treadmill leg with its foot carried along by the pelvis (no rest on the belt): no walking speed over
+    the ground, so no kinematic or recorded events on it count as evidence."""
+    from gaitcli.events import FileEvents
+    from gaitcli.events._velocity import foot_speed
+
+    leg = treadmill["left"]
+    events, other = FileEvents().detect(leg), FileEvents().detect(treadmill["right"])
+    assert foot_speed(leg) is not None and check_events(leg, events, other).passed
+    carried = leg.foot_rel.copy()
+    carried[:, 0] = 0.1
+    sliding = dataclasses.replace(leg, foot_rel=carried, toe_rel=None)
+    assert foot_speed(sliding) is None
+    check = check_events(sliding, events, other)
+    assert check.checked == ("stance share", "still foot", "alternation")
+    assert check.reason == ("no walking speed over the ground (below 0.1 m/s: standing, stepping in place, or feet "
+                            "that slide with the body)")

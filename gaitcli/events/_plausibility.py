@@ -16,7 +16,13 @@ whatever their source.  Then:
   detector relies on a resting stance foot; where the foot slides (a body model
   the detectors do not expect, as the simulated walkers) their events are not
   evidence, and events half a cycle off or of the other side put "stance" in
-  the swing (about 2.3 x the walking speed on the real trials);
+  the swing (about 2.3 x the walking speed on the real trials).  Positions
+  without a walking speed over the ground (:func:`foot_speed` None: the pelvis
+  moves less than 0.1 m/s faster than the ground the feet rest on, which every
+  real walk, treadmill included, exceeds) fail too: where the feet slide with
+  the body no kinematic detector's events are evidence (the simulated walkers
+  at 93 steps/min, whose every detector agrees with the others but lies 8-16 %
+  of the cycle from the true contacts);
 * ``alternation`` (both legs' events of the same source): the other leg's
   initial contact at :data:`ALTERNATION` of the cycle (median over cycles);
 * ``agreement`` (a kinematic detector whose independent second detector,
@@ -210,12 +216,17 @@ def check_events(leg: LegKinematics, events: GaitEvents, other: GaitEvents | Non
     if shares.size:
         within("stance share", shares, STANCE_SHARE, "stance share {median} % (walking {lo}-{hi} %)")
         stance = stance_frames(events, leg.n_frames)
-        speed = foot_speed(leg) if has_lab_positions(leg) else None
+        positions = has_lab_positions(leg)
+        speed = foot_speed(leg) if positions else None
         if speed is not None and stance.any():
             checked.append("still foot")
             median = float(np.median(speed[stance]))
             if median > STILL_STANCE:
                 failed.append(f"stance foot moves at {median:.2f} x walking speed (at rest: <= {STILL_STANCE:g})")
+        elif positions:
+            checked.append("still foot")
+            failed.append("no walking speed over the ground (below 0.1 m/s: standing, stepping in place, or feet "
+                          "that slide with the body)")
     contra = contralateral_shares(events, other) if other is not None else np.zeros(0)
     if contra.size:
         within("alternation", contra, ALTERNATION, "other leg's contact at {median} % of the cycle (alternating: "
