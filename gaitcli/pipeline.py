@@ -300,7 +300,7 @@ class Pipeline:
 
     def recording_legs(self, rec, side: str = "both", *, context_side: bool = False) -> list[LegKinematics]:
         """The two-link kinematics of the requested side(s) of a :class:`gaitcli.recording.Recording` (see
-        :meth:`legs`; ``gait live`` analyses windows of a stream this way)."""
+        :meth:`legs`)."""
         legs = [leg_kinematics(rec, s, derivative=self.derivative) for s in sides_of(side)]
         if context_side and side != "both":
             try:
@@ -376,12 +376,13 @@ class Pipeline:
         compare both legs' initial contacts.
         """
         legs = self.legs(item, side, context_side=True)
-        return self.analyse_legs(item, legs, "both" if context_side else side)
+        return self.analyse_legs(item, legs, sides_of("both" if context_side else side))
 
-    def analyse_legs(self, item: InputFile, legs: list[LegKinematics], side: str = "both") -> "list[LegCycles]":
-        """The legs' events checked together (:meth:`check_events`), and the legs of ``side`` analysed."""
+    def analyse_legs(self, item: InputFile, legs: list[LegKinematics],
+                     sides: tuple[str, ...] = ("left", "right")) -> "list[LegCycles]":
+        """The legs' events checked together (:meth:`check_events`), and the legs of ``sides`` analysed."""
         checked = self.check_events(legs)
-        return [self.analyse_leg(item, leg, checked[leg.side]) for leg in legs if side in ("both", leg.side)]
+        return [self.analyse_leg(item, leg, checked[leg.side]) for leg in legs if leg.side in sides]
 
 
 def _plausible(leg: LegKinematics, cycles: list[Cycle], checked: CheckedEvents) -> list[Cycle]:

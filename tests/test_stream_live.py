@@ -323,7 +323,7 @@ def test_analyses_wait_until_a_cycle_can_be_final_and_find_the_same_rows(setup, 
     datagrams = [d for f in frame_datagrams(read_for_stream(path)) for d in f]
     calls = []
     analyse = pipe.analyse
-    monkeypatch.setattr(pipe, "analyse", lambda *a: (calls.append(a[2]), analyse(*a))[1])
+    monkeypatch.setattr(pipe, "analyse", lambda *a: (calls.extend(a[2]), analyse(*a))[1])  # legs analysed
 
     def run(share):
         calls.clear()

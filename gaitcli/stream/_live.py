@@ -317,13 +317,11 @@ class LiveSession:
         horizon = win.size if final else win.size - lookahead
         rows = []
         self._refilled = {}  # per analysis and leg: the window analysed with its lost positions refilled
-        for side, state in self.legs.items():
-            if not final and newest < state.resume_at:
-                continue  # the leg's next cycle cannot be final yet
-            try:
-                lc = pipe.analyse(self.pipeline, rec, side, self.options.subject)
-            except GaitError as exc:  # e.g. legs frozen in this window; the next window may do
-                self.notes.append(f"{side}: {exc.message}")
+        due = tuple(side for side, state in self.legs.items() if final or newest >= state.resume_at)
+        for side, lc in pipe.analyse(self.pipeline, rec, due, self.options.subject).items():
+            state = self.legs[side]  # only legs whose next cycle can be final are analysed
+            if isinstance(lc, GaitError):  # e.g. legs frozen in this window; the next window may do
+                self.notes.append(f"{side}: {lc.message}")
                 continue
             for cycle in lc.cycles:
                 start = int(win["index"][cycle.start])
@@ -408,10 +406,8 @@ class LiveSession:
             pos = win["pos"].copy()
             legs = pos[:, LEG_SEGMENT_ROWS].reshape(win.size, -1).astype(np.float64)
             pos[:, LEG_SEGMENT_ROWS] = one_sided_refill(legs, filled, win["index"]).reshape(win.size, len(LEG_SEGMENT_ROWS), 3)
-            try:
-                self._refilled[side] = pipe.analyse(self.pipeline, self.recording(win, pos), side, self.options.subject)
-            except GaitError:
-                self._refilled[side] = None
+            refilled = pipe.analyse(self.pipeline, self.recording(win, pos), (side,), self.options.subject)[side]
+            self._refilled[side] = None if isinstance(refilled, GaitError) else refilled
         other, length = self._refilled[side], cycle.end - cycle.start
         if other is None:
             return length, math.inf

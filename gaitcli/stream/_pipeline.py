@@ -17,7 +17,8 @@ from gaitcli import __version__
 from gaitcli.apd import cohort_policy_difference
 from gaitcli.cycles import cycle_parameters
 from gaitcli.dataset import InputFile, sha256_file
-from gaitcli.errors import GaitUsageError
+from gaitcli.errors import GaitError, GaitUsageError
+from gaitcli.kinematics import leg_kinematics
 from gaitcli.pipeline import LegCycles, Pipeline
 from gaitcli.recording import Recording
 from gaitcli.samples import Samples, collect_samples
@@ -75,12 +76,31 @@ def load_pipeline(path: str | Path) -> LivePipeline:
     return LivePipeline(model, model.pipeline, sha256_file(path))
 
 
-def analyse(pipeline: LivePipeline, rec: Recording, side: str, subject: str) -> LegCycles:
-    """Events, cycles and phases of one leg of a (window of a) recording, as ``gait score`` finds them: the
-    events checked with the other leg's where it can be read (:meth:`gaitcli.pipeline.Pipeline.analyse_legs`;
-    ``auto`` moves to the next detector, cycles that are not walking or whose events fail are rejected)."""
-    legs = pipeline.pipeline.recording_legs(rec, side, context_side=True)
-    return pipeline.pipeline.analyse_legs(InputFile(Path(rec.path), subject), legs, side)[0]
+def analyse(pipeline: LivePipeline, rec: Recording, sides: tuple[str, ...], subject: str) -> dict:
+    """Events, cycles and phases of the legs ``sides`` of a (window of a) recording, as ``gait score`` finds
+    them: both legs' events checked together, once (:meth:`gaitcli.pipeline.Pipeline.analyse_legs`; ``auto``
+    moves to the next detector, cycles that are not walking or whose events fail are rejected).
+
+    Returns
+    -------
+    dict
+        Side to its :class:`LegCycles`, or to the :class:`GaitError` that leg raised (e.g. frozen in
+        this window); a leg that cannot be read is left out of the other's check.
+    """
+    out: dict = {}
+    legs = []
+    for side in ("left", "right"):
+        try:
+            legs.append(leg_kinematics(rec, side, derivative=pipeline.pipeline.derivative))
+        except GaitError as exc:
+            out[side] = exc
+    wanted = tuple(s for s in sides if s not in out)
+    try:
+        out.update((lc.leg.side, lc) for lc in pipeline.pipeline.analyse_legs(InputFile(Path(rec.path), subject),
+                                                                           legs, wanted))
+    except GaitError as exc:
+        out.update(dict.fromkeys(wanted, exc))
+    return {side: out[side] for side in sides}
 
 
 def cycle_summary(lc: LegCycles, cycle) -> dict:
