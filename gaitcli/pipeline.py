@@ -296,11 +296,6 @@ class Pipeline:
             raise GaitDataError(
                 f"--sg-window-s {self.derivative.window_s:g} s is {frames} frames at {rec.meta.frame_rate_hz:g} Hz; "
                 f"expected more frames than --sg-order {self.derivative.order}", file=str(item.path))
-        return self.recording_legs(rec, side, context_side=context_side)
-
-    def recording_legs(self, rec, side: str = "both", *, context_side: bool = False) -> list[LegKinematics]:
-        """The two-link kinematics of the requested side(s) of a :class:`gaitcli.recording.Recording` (see
-        :meth:`legs`)."""
         legs = [leg_kinematics(rec, s, derivative=self.derivative) for s in sides_of(side)]
         if context_side and side != "both":
             try:

@@ -75,8 +75,8 @@ __all__ = [
     "forward_foot", "walking_anywhere", "walking_excursion", "ErrorStats", "EventCalibration", "EventDetector",
     "EventOffset", "FileEvents", "FootVelocityEvents", "ForcePlateEvents", "GaitEvents", "HeightEvents",
     "HighPassEvents", "OffsetEvents", "ShankEvents", "ZeniEvents", "calibrate", "calibrate_offsets", "choose_detector",
-    "debounce", "describe_method", "detect_events", "detect_with", "error_rows", "error_table", "lowpass", "match_errors",
-    "read_calibration", "reference_times", "runs",
+    "debounce", "describe_method", "detect_events", "detect_with", "error_rows", "error_table", "lowpass",
+    "match_errors", "read_calibration", "reference_times", "runs",
 ]
 
 #: Detector classes by ``--events`` name, in the ``auto`` order (best first; see the module docstring).
