@@ -7,7 +7,7 @@ sheets and columns needed are read: the frame rate from ``General
 Information``, the hip and knee triples from ``Joint Angles ZXY`` and, where
 the export has them, the leg segments' positions and quaternions.
 
-Workbooks are read with python-calamine (Rust), one sheet at a time, after
+Workbooks are read with python-calamine (Rust), two sheets at a time, each after
 :mod:`gaitcli.io.xlsx_guard` has checked the archive and measured the grid
 each sheet spans (calamine allocates that grid densely); CSV files with
 pandas' C parser, only the wanted columns.  MVN Excel exports have no foot
@@ -25,6 +25,7 @@ file, the sheet and the column (and the row of a bad value).
 from __future__ import annotations
 
 import csv
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Iterable
 
@@ -43,6 +44,8 @@ MAX_INFO_BYTES = 1 << 20
 _INFO_CELLS = 10_000
 #: Rows converted at a time from a workbook sheet.
 _BLOCK_ROWS = 4096
+#: Sheets read at once: calamine's parse, zlib and pandas' C parser release the GIL (two cores: about 1.6 x).
+_READERS = 2
 
 #: What an absent optional sheet means for the analysis (note text).
 ABSENT_MEANS = {
@@ -103,23 +106,25 @@ def read_mvn_excel(
 
 def _read(source, path: str, segments: tuple[str, ...], joints: tuple[str, ...], want_positions: bool) -> Recording:
     rate, version = _info(source.info_rows(), source.where(names.INFO), path)
-    angle_cols = [c for j in joints for c in names.joint_columns(j)]
-    frames, values = source.table(names.ANGLES, angle_cols)
-    joint_angles = values.reshape(values.shape[0], len(joints), 3)
+    wanted = {names.ANGLES: [c for j in joints for c in names.joint_columns(j)]}
     notes = ["no foot contacts in MVN Excel exports: events come from a kinematic detector"]
+    found = source.sheets()
+    optional = ((names.POSITION, names.POSITION_AXES), (names.ORIENTATION, names.QUATERNION_AXES))
+    for sheet, axes in optional if want_positions else ():
+        if sheet in found:
+            wanted[sheet] = [c for s in segments for c in names.segment_columns(s, axes)]
+        else:
+            notes.append(f"no {source.where(sheet)}: {ABSENT_MEANS[sheet]}")
+    tables = _tables(source, wanted)
+    frames, values = tables[names.ANGLES]
+    joint_angles = values.reshape(values.shape[0], len(joints), 3)
     pos: dict[str, np.ndarray] = {}
     ori: dict[str, np.ndarray] = {}
-    found = source.sheets()
-    for sheet, axes, out in ((names.POSITION, names.POSITION_AXES, pos), (names.ORIENTATION, names.QUATERNION_AXES, ori)):
-        if not want_positions:
-            continue
-        if sheet not in found:
-            notes.append(f"no {source.where(sheet)}: {ABSENT_MEANS[sheet]}")
-            continue
-        cols = [c for s in segments for c in names.segment_columns(s, axes)]
-        sheet_frames, vals = source.table(sheet, cols)
-        _same_frames(frames, sheet_frames, path, source.where(sheet))
-        out.update((s, vals[:, i * len(axes):(i + 1) * len(axes)]) for i, s in enumerate(segments))
+    for (sheet, axes), out in zip(optional, (pos, ori)):
+        if sheet in tables:
+            sheet_frames, vals = tables[sheet]
+            _same_frames(frames, sheet_frames, path, source.where(sheet))
+            out.update((s, vals[:, i * len(axes):(i + 1) * len(axes)]) for i, s in enumerate(segments))
     points = _leg_points(pos, ori)
     if points:
         notes.append("thigh and shank lengths estimated from the segment positions (an Excel export has no body "
@@ -131,6 +136,17 @@ def _read(source, path: str, segments: tuple[str, ...], joints: tuple[str, ...],
     )
     return Recording(path=path, meta=meta, frame_index=frames, time_s=frames / rate, joint_angles=joint_angles,
                      positions=pos, orientations=ori, contacts=None)
+
+
+def _tables(source, wanted: dict[str, list[str]]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """``source.table`` of every wanted sheet, :data:`_READERS` at a time; the first failing sheet in order raises."""
+    with ThreadPoolExecutor(max_workers=min(_READERS, len(wanted))) as pool:
+        jobs = {sheet: pool.submit(source.table, sheet, cols) for sheet, cols in wanted.items()}
+        try:
+            return {sheet: job.result() for sheet, job in jobs.items()}
+        finally:
+            for job in jobs.values():
+                job.cancel()
 
 
 def _info(rows: list[list], where: str, path: str) -> tuple[float, str]:
@@ -225,7 +241,7 @@ class _Workbook:
             self._parts = sheet_parts(self._zip, path)
             from python_calamine import CalamineWorkbook
 
-            self._book = CalamineWorkbook.from_path(path)
+            CalamineWorkbook.from_path(path).close()  # readable at all: one error here, not one per sheet
         except GaitDataError:
             self._zip.close()
             raise
@@ -235,7 +251,6 @@ class _Workbook:
 
     def close(self) -> None:
         self._zip.close()
-        self._book.close()
 
     def sheets(self) -> tuple[str, ...]:
         return tuple(self._parts)
@@ -252,8 +267,14 @@ class _Workbook:
         if extent.rows * extent.columns > max_cells:
             raise GaitDataError(f"cells span {extent.rows} rows x {extent.columns} columns; expected at most "
                                 f"{max_cells} cells", file=self.path, where=self.where(sheet))
-        try:
-            return self._book.get_sheet_by_name(sheet).iter_rows()
+        try:  # a workbook object of its own: sheets are read on several threads (:func:`_tables`)
+            from python_calamine import CalamineWorkbook
+
+            book = CalamineWorkbook.from_path(self.path)
+            try:
+                return book.get_sheet_by_name(sheet).iter_rows()
+            finally:
+                book.close()
         except Exception as exc:  # calamine's own errors
             raise GaitDataError(f"unreadable sheet ({_short(exc)})", file=self.path, where=self.where(sheet)) from None
 
