@@ -139,9 +139,14 @@ def _read(source, path: str, segments: tuple[str, ...], joints: tuple[str, ...],
 
 
 def _tables(source, wanted: dict[str, list[str]]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """``source.table`` of every wanted sheet, :data:`_READERS` at a time; the first failing sheet in order raises."""
+    """``source.table`` of every wanted sheet, :data:`_READERS` at a time; the first failing sheet in order raises.
+
+    The largest sheets start first (longest-processing-time order: the readers finish closer together).
+    """
     with ThreadPoolExecutor(max_workers=min(_READERS, len(wanted))) as pool:
-        jobs = {sheet: pool.submit(source.table, sheet, cols) for sheet, cols in wanted.items()}
+        started = {sheet: pool.submit(source.table, sheet, wanted[sheet])
+                   for sheet in sorted(wanted, key=source.size, reverse=True)}
+        jobs = {sheet: started[sheet] for sheet in wanted}
         try:
             return {sheet: job.result() for sheet, job in jobs.items()}
         finally:
@@ -258,6 +263,10 @@ class _Workbook:
     def where(self, sheet: str) -> str:
         return f'sheet "{sheet}"'
 
+    def size(self, sheet: str) -> int:
+        """The sheet part's declared size, bytes (0 for a sheet the workbook lacks)."""
+        return self._zip.getinfo(self._parts[sheet]).file_size if sheet in self._parts else 0
+
     def _rows(self, sheet: str, max_cells: int):
         if sheet not in self._parts:
             shown = ", ".join(f'"{s}"' for s in list(self._parts)[:6]) + (", ..." if len(self._parts) > 6 else "")
@@ -352,6 +361,13 @@ class _CsvSet:
 
     def where(self, sheet: str) -> str:
         return f'sheet "{sheet}"'
+
+    def size(self, sheet: str) -> int:
+        """The sheet's CSV file size, bytes (0 when it is absent or unreadable: :meth:`table` says why)."""
+        try:
+            return self._files[sheet].stat().st_size if sheet in self._files else 0
+        except OSError:
+            return 0
 
     def _file(self, sheet: str, max_bytes: int) -> Path:
         if sheet not in self._files:
