@@ -196,7 +196,7 @@ def _scan_chunk(data: bytes, usable: int) -> tuple[int, int, int, np.ndarray]:
     if tag.size == 0:
         return 0, 0, formulas, np.empty((0, 2), np.int64)
     pad = np.concatenate([a, np.zeros(_REF_WIDTH + 6, np.uint8)])
-    has_ref = np.all(pad[tag[:, None] + np.arange(1, 5)] == np.frombuffer(b' r="', np.uint8), axis=1)
+    has_ref = pad[tag[:, None] + np.arange(1, 5)].view(np.uint32)[:, 0] == _REF_OPEN  # the 4 bytes ' r="'
     unref = int(tag.size - has_ref.sum())
     win = pad[tag[has_ref][:, None] + 5 + _POS]
     rc = _decode_refs(win)
@@ -212,29 +212,38 @@ def _count_tag(a: np.ndarray, usable: int, letter: int) -> int:
 
 
 _POS = np.arange(_REF_WIDTH)
-_DIGIT_WEIGHTS = 10 ** np.arange(6, -1, -1, dtype=np.int64)  # the up to 7 digits before the closing quote
+_REF_OPEN = np.frombuffer(b' r="', np.uint32)[0]
 
 
 def _decode_refs(win: np.ndarray) -> np.ndarray:
-    """(row, column), 0-based, of references ``AB12"`` (one per row of ``win``); a malformed one as row MAX_ROWS."""
-    letter = (win >= ord("A")) & (win <= ord("Z"))
-    n_letters = np.argmin(letter, axis=1)  # letters before the first other character
-    quote = win == ord('"')
-    end = np.argmax(quote, axis=1)  # the closing quote
-    n_digits = end - n_letters
-    back = np.clip(end[:, None] - 7 + np.arange(7), 0, _REF_WIDTH - 1)  # the 7 places before the quote
-    digits = np.take_along_axis(win, back, axis=1).astype(np.int64) - ord("0")
-    in_digits = back >= n_letters[:, None]
-    ok = (quote[np.arange(win.shape[0]), end] & (n_letters >= 1) & (n_letters <= 3) & (n_digits >= 1)
-          & (n_digits <= 7) & np.all(~in_digits | ((digits >= 0) & (digits <= 9)), axis=1))
-    row = (digits * in_digits) @ _DIGIT_WEIGHTS
-    first = win[:, :3].astype(np.int64) - (ord("A") - 1)
-    col = np.where(n_letters == 1, first[:, 0],
-                   np.where(n_letters == 2, first[:, 0] * 26 + first[:, 1],
-                            (first[:, 0] * 26 + first[:, 1]) * 26 + first[:, 2]))
-    row = np.where(ok, row - 1, MAX_ROWS + 1)  # refused by the row limit
-    col = np.where(ok, col - 1, 0)
-    return np.column_stack([row, col])
+    """(row, column), 0-based, of references ``AB12"`` (one per row of ``win``); a malformed one as row MAX_ROWS.
+
+    Column by column of the window (a dozen vector steps over all references at
+    once): 1-3 capital letters, Horner's rule in base 26; then 1-7 digits,
+    Horner's rule in base 10, up to the closing quote.
+    """
+    w = win.astype(np.int32)
+    letter = (w >= ord("A")) & (w <= ord("Z"))
+    n_letters = letter[:, 0].astype(np.int32)
+    for j in range(1, 4):
+        n_letters += (n_letters == j) & letter[:, j]  # letters before the first other character
+    col = np.zeros(w.shape[0], np.int64)
+    for j in range(3):
+        col = np.where(j < n_letters, col * 26 + (w[:, j] - (ord("A") - 1)), col)
+    row = np.zeros(w.shape[0], np.int64)
+    n_digits = np.zeros(w.shape[0], np.int32)
+    closed = np.zeros(w.shape[0], bool)
+    ok = (n_letters >= 1) & (n_letters <= 3)
+    for j in range(1, _REF_WIDTH):
+        open_ = (j >= n_letters) & ~closed
+        quote, digit = w[:, j] == ord('"'), (w[:, j] >= ord("0")) & (w[:, j] <= ord("9"))
+        ok &= ~open_ | quote | digit
+        take = open_ & digit
+        row = np.where(take, row * 10 + (w[:, j] - ord("0")), row)
+        n_digits += take
+        closed |= open_ & quote
+    ok &= closed & (n_digits >= 1) & (n_digits <= 7)
+    return np.column_stack([np.where(ok, row - 1, MAX_ROWS + 1), np.where(ok, col - 1, 0)])  # refused by the row limit
 
 
 def _short(value, n: int = 120) -> str:
