@@ -43,7 +43,7 @@ MAX_CELLS = 3_000_000
 #: Most rows of a sheet that is read (Excel's own limit).
 MAX_ROWS = 1_048_576
 
-_CHUNK = 4 << 20
+_CHUNK = 2 << 20
 _TAIL = 32  # bytes carried over between chunks (a tag split by a chunk boundary)
 _REF_WIDTH = 12  # longest cell reference read: 3 letters and 7 digits, then the closing quote
 _NS_MAIN = "http://schemas.openxmlformats.org/spreadsheetml/2006/main"
@@ -222,24 +222,24 @@ def _decode_refs(win: np.ndarray) -> np.ndarray:
     once): 1-3 capital letters, Horner's rule in base 26; then 1-7 digits,
     Horner's rule in base 10, up to the closing quote.
     """
-    w = win.astype(np.int32)
-    letter = (w >= ord("A")) & (w <= ord("Z"))
-    n_letters = letter[:, 0].astype(np.int32)
+    letter = (win >= ord("A")) & (win <= ord("Z"))
+    n_letters = letter[:, 0].astype(np.int8)
     for j in range(1, 4):
         n_letters += (n_letters == j) & letter[:, j]  # letters before the first other character
-    col = np.zeros(w.shape[0], np.int64)
+    col = np.zeros(win.shape[0], np.int64)
     for j in range(3):
-        col = np.where(j < n_letters, col * 26 + (w[:, j] - (ord("A") - 1)), col)
-    row = np.zeros(w.shape[0], np.int64)
-    n_digits = np.zeros(w.shape[0], np.int32)
-    closed = np.zeros(w.shape[0], bool)
+        col = np.where(j < n_letters, col * 26 + (win[:, j].astype(np.int64) - (ord("A") - 1)), col)
+    row = np.zeros(win.shape[0], np.int64)
+    n_digits = np.zeros(win.shape[0], np.int8)
+    closed = np.zeros(win.shape[0], bool)
     ok = (n_letters >= 1) & (n_letters <= 3)
     for j in range(1, _REF_WIDTH):
+        c = win[:, j]
         open_ = (j >= n_letters) & ~closed
-        quote, digit = w[:, j] == ord('"'), (w[:, j] >= ord("0")) & (w[:, j] <= ord("9"))
+        quote, digit = c == ord('"'), (c >= ord("0")) & (c <= ord("9"))
         ok &= ~open_ | quote | digit
         take = open_ & digit
-        row = np.where(take, row * 10 + (w[:, j] - ord("0")), row)
+        row = np.where(take, row * 10 + (c.astype(np.int64) - ord("0")), row)
         n_digits += take
         closed |= open_ & quote
     ok &= closed & (n_digits >= 1) & (n_digits <= 7)
