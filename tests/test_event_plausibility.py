@@ -237,6 +237,8 @@ def test_stepping_in_place_without_contacts_is_rejected_as_not_walking(tmp_path)
         assert lc.rejected.endswith("over any 300 frames (the longest cycle) (walking: at least 0.2 m or 0.1 m; "
                                     "stepping, shuffling or turning on the spot)")
         assert lc.no_cycles_note().endswith(f"candidate cycles: 0): {lc.rejected}")
+        assert lc.events_note().endswith("events: velocity failed (no initial contacts found); --events asked for "
+                                         "it, so the leg has no cycle")
         reason, _ = ScoreTask(None, [lc], [], "S4", lc.leg.side, "", "", 0).not_assessable_reason(3)
         assert reason == f"no accepted gait cycles (0 initial contacts found; rejected: 1 leg {lc.rejected})"
 

@@ -325,6 +325,8 @@ class CheckedEvents:
             f", then {', '.join(c.source for c in rest)}" if rest else "")
         if self.check.passed:
             return f"events: {why}; using {self.check.source} ({self.check.words()})"
+        if self.named and self.events.heel_strikes.size < 2:
+            return f"events: {why}; --events asked for it, so the leg has no cycle"
         if self.named:
             return f"events: {why}; its cycles are used as --events asked, marked in the rows"
         return f"events: {why}; no detector's events pass, every cycle is rejected"

@@ -48,7 +48,30 @@ def foot_speed(leg: LegKinematics, *, cutoff_hz: float = 10.0, min_speed_m_s: fl
     (:func:`ground_velocity`) subtracted, divided by the walking speed (median
     pelvis velocity minus the ground's).  None when the walking speed is below
     ``min_speed_m_s`` (standing).
+
+    The last :data:`_RECENT_LEGS` results are kept by the leg's identity (read-only
+    arrays): the velocity detector and the still-foot check of
+    :mod:`gaitcli.events._plausibility` ask for the same leg's speed in turn.
     """
+    key = (id(leg), cutoff_hz, min_speed_m_s, ground_bin_m_s)
+    hit = _recent.get(key)
+    if hit is not None and hit[0] is leg:
+        return hit[1]
+    speed = _foot_speed(leg, cutoff_hz, min_speed_m_s, ground_bin_m_s)
+    if speed is not None:
+        speed.flags.writeable = False
+    _recent[key] = (leg, speed)
+    while len(_recent) > _RECENT_LEGS:
+        _recent.pop(next(iter(_recent)))
+    return speed
+
+
+#: Legs whose :func:`foot_speed` is kept (both legs of one recording).
+_RECENT_LEGS = 2
+_recent: dict[tuple, tuple[LegKinematics, np.ndarray | None]] = {}
+
+
+def _foot_speed(leg: LegKinematics, cutoff_hz: float, min_speed_m_s: float, ground_bin_m_s: float) -> np.ndarray | None:
     dt = 1.0 / leg.rate_hz
     velocities = np.stack([
         np.gradient(lowpass(leg.pelvis_fwd + p, leg.rate_hz, cutoff_hz), dt) for p in foot_points(leg)
