@@ -52,6 +52,7 @@ from gaitcli.simulate import (
     make_policy,
     simulate_dataset,
     simulate_trial,
+    simulate_trials,
 )
 
 CAD = (93, 106, 119, 129, 140)
@@ -94,12 +95,11 @@ def collect(specs, n_cycles: int, seed_of, noise_deg: float = 0.0, noise_seed: i
     failed = 0
     rng = np.random.default_rng(noise_seed)
     deriv = DerivativeFilter()
+    simulated = _simulate(specs, n_cycles, seed_of)
     for s, (subj, policy, cons, slope, cads) in enumerate(specs):
         for j, cad in enumerate(cads):
-            try:
-                tr = simulate_trial(subj, cad, n_cycles=n_cycles, policy=policy, constraints=cons,
-                                    slope_deg=slope, seed=int(seed_of(s, j)))
-            except SimulationError:
+            tr = simulated[s, j]
+            if tr is None:
                 failed += 1
                 continue
             L = tr.left
@@ -124,6 +124,30 @@ def collect(specs, n_cycles: int, seed_of, noise_deg: float = 0.0, noise_seed: i
     S = Samples(c["X"], c["U"], c["subject"], c["side"], c["phase"], c["cycle"], tuple(labels))
     extras = {k: c[k] for k in ("pi", "u_ns", "u_ts", "A", "cadence", "x0")}
     return S, extras, failed
+
+
+def _simulate(specs, n_cycles: int, seed_of) -> dict:
+    """``{(s, j): trial or None (SimulationError)}`` of every spec and cadence, each the trial ``simulate_trial``
+    gives: the trials of one policy, constraint and slope in one batch (``simulate_trials``), trial by trial only
+    when a batch fails (to know which trial)."""
+    groups: dict = {}
+    for s, (subj, policy, cons, slope, cads) in enumerate(specs):
+        key = (policy if isinstance(policy, str) else id(policy), cons, slope)
+        groups.setdefault(key, []).extend(((s, j), (subj, cad, int(seed_of(s, j)))) for j, cad in enumerate(cads))
+    out = {}
+    for members in groups.values():
+        s0 = members[0][0][0]
+        _, policy, cons, slope, _ = specs[s0]
+        kw = dict(n_cycles=n_cycles, policy=policy, constraints=cons, slope_deg=slope)
+        try:
+            out.update(zip([k for k, _ in members], simulate_trials([t for _, t in members], **kw)))
+        except SimulationError:
+            for k, (subj, cad, seed) in members:
+                try:
+                    out[k] = simulate_trial(subj, cad, seed=seed, **kw)
+                except SimulationError:
+                    out[k] = None
+    return out
 
 
 def projectors(A: np.ndarray) -> np.ndarray:

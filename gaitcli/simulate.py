@@ -1046,10 +1046,37 @@ def simulate_trial(
     SimulationError
         If a phase does not end within ``design.max_phase_s``.
     """
-    subj = subject_cohort([subject])[0] if isinstance(subject, str) else subject
-    return _simulate_batch([(subj, float(cadence_spm), int(seed))], n_cycles=n_cycles, policy=make_policy(policy),
+    return simulate_trials([(subject, cadence_spm, seed)], n_cycles=n_cycles, policy=policy, constraints=constraints,
+                           slope_deg=slope_deg, rate_hz=rate_hz, design=design, pattern=pattern)[0]
+
+
+def simulate_trials(
+    trials: Sequence[tuple[Subject | str, float, int]],
+    *,
+    n_cycles: int = 20,
+    policy: str | Policy = "linear",
+    constraints: str = "joint",
+    slope_deg: float = 0.0,
+    rate_hz: float = 120.0,
+    design: WalkerDesign = DESIGN,
+    pattern: Pattern = HEALTHY,
+) -> list[SimulatedTrial]:
+    """Simulate several trials ``(subject, cadence_spm, seed)`` with the same settings, in one vectorised batch.
+
+    Each trial is the one :func:`simulate_trial` gives for its subject, cadence
+    and seed (a leg's result does not depend on the batch it is in), in a
+    fraction of the time: the frame-by-frame integration advances every leg of
+    the batch at once.  Parameters as :func:`simulate_trial`.
+
+    Raises
+    ------
+    SimulationError
+        If a phase of any trial does not end within ``design.max_phase_s``.
+    """
+    specs = [(subject_cohort([s])[0] if isinstance(s, str) else s, float(c), int(seed)) for s, c, seed in trials]
+    return _simulate_batch(specs, n_cycles=n_cycles, policy=make_policy(policy),
                            constraints=make_constraints(constraints, slope_deg), rate_hz=rate_hz, design=design,
-                           pattern=pattern)[0]  # fmt: skip
+                           pattern=pattern)  # fmt: skip
 
 
 def stepping_in_place(trial: SimulatedTrial) -> SimulatedTrial:

@@ -25,6 +25,7 @@ from gaitcli.report._words import num, times
 NUMBER = r"(\d+(?:\.\d+)?(?:e[+-]\d+)?)"
 NAMED = re.compile(rf"phase (\d+) \(([^)]*)\): APD {NUMBER}, ({NUMBER[1:-1]}|1000 or more) times its healthy upper "
                    rf"limit {NUMBER}")
+PHASE_FINDING = re.compile(r"APD in ([^;.]+?) (\d+\.\d) times its healthy limit")
 TALLEST = re.compile(rf"The largest APD of any phase, {NUMBER} in phase (\d+) \(([^)]*)\), does not exceed its healthy "
                      rf"upper limit {NUMBER}\.")
 
@@ -47,6 +48,7 @@ class Figure:
     phases: tuple[Bar, ...]
     overall: Bar
     threshold: float
+    limit_texts: tuple[str, ...] = ()  # the printed per-phase limits of the label, in phase order
 
 
 def read_bars(fig) -> Figure:
@@ -60,13 +62,16 @@ def read_bars(fig) -> Figure:
             bands[centre] = r.get_y() + r.get_height()
         else:
             tops[centre] = r.get_y() + r.get_height()
-    printed = {round(t.xy[0]): t for t in ax.texts}
+    values = [t for t in ax.texts if not same_color(t.get_color(), _plots.PHASE_LIMIT)]
+    limit_texts = tuple(t.get_text() for t in sorted(ax.texts, key=lambda t: t.xy[0])
+                        if same_color(t.get_color(), _plots.PHASE_LIMIT))
+    printed = {round(t.xy[0]): t for t in values}
     bars = [Bar(label, printed[i].get_text(), tops[i],
                 printed[i].get_fontweight() == "bold" and same_color(printed[i].get_color(), _plots.ABOVE),
                 bands.get(i)) for i, label in enumerate(labels)]
     (threshold,) = [c for c in ax.collections if same_color(c.get_color()[0], _plots.ABOVE)]
     assert labels[-1] == "overall APD" and len(printed) == len(labels) == len(tops)
-    return Figure(tuple(bars[:-1]), bars[-1], float(threshold.get_segments()[0][0][1]))
+    return Figure(tuple(bars[:-1]), bars[-1], float(threshold.get_segments()[0][0][1]), limit_texts)
 
 
 @contextmanager
@@ -95,6 +100,9 @@ def check_headline(headline: str, figure: Figure) -> None:
     if " APD: " in headline:
         verdict, headline = headline.split(" APD: ", 1)
         assert verdict.startswith(("Abnormal: ", "Normal: ")), verdict
+        for where, ratio in PHASE_FINDING.findall(verdict):  # the reason's ratio is printed at that phase's limit
+            (k,) = [k for k, bar in enumerate(figure.phases) if bar.label.split(": ", 1)[1] == where]
+            assert figure.limit_texts[k].endswith(f" ({ratio} x)"), (verdict, figure.limit_texts)
     deviates = headline.startswith("Deviates from the healthy reference")
     assert deviates == (figure.overall.value > figure.threshold), (headline, figure.overall, figure.threshold)
     assert deviates or headline.startswith("Walks within the healthy range")

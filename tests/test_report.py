@@ -118,6 +118,63 @@ def test_html_headline_and_phase_numbers_match_the_scores(scored, html_two):
     assert _fields(summary, "apd") == [num(r["apd"]) for r in rows]
 
 
+def _drawn_texts(plot: str, build) -> list:
+    """(the plot's first argument, [(axes title, text, bold red, colour)], [y tick labels]) of every figure ``plot``
+    draws in ``build``."""
+    from unittest import mock
+
+    from matplotlib.colors import same_color
+
+    from gaitcli.report import _plots
+
+    drawn, real_plot, real_png = [], getattr(_plots, plot), _plots._png
+
+    def spy(first, *args, **kwargs):
+        def grab(fig):
+            fig.canvas.draw()  # the tick labels
+            drawn.append((first, [(ax.get_title(), t.get_text(), t.get_fontweight() == "bold"
+                                   and same_color(t.get_color(), _plots.ABOVE), t.get_color())
+                                  for ax in fig.axes for t in ax.texts],
+                          [t.get_text() for ax in fig.axes for t in ax.get_yticklabels() if t.get_text()]))
+            return real_png(fig)
+
+        with mock.patch.object(_plots, "_png", grab):
+            return real_plot(first, *args, **kwargs)
+
+    with mock.patch.object(_plots, plot, spy):
+        build()
+    return drawn
+
+
+def test_curves_print_each_kinematic_deviation_and_bars_each_phase_limit(scored):
+    """The joint curves print every kinematic feature's deviation from healthy at the leg's cadence (the label's
+    numbers, whole degrees; bold red exactly where it is beyond its limit), and the APD bars print each phase's
+    limit of the label beside its dotted line; the log axis is labelled in plain numbers."""
+    from matplotlib.colors import same_color
+
+    from gaitcli.report import _plots
+
+    rows, model, path, _ = scored
+    build = lambda: build_report(S(rows), model, model_path=path, fmt="html", report_date=DATE)  # noqa: E731
+    curves = _drawn_texts("curves", build)
+    assert len(curves) == len(rows)
+    for a, texts, _ in curves:
+        kin = a.score.kinematics
+        assert kin is not None and len(kin.names) == 8
+        want = sorted((f"{n.split()[0].capitalize()} flexion",
+                       (f"excursion {d:+.0f} deg" if n.endswith("excursion") else f"{d:+.0f} deg"), bool(f))
+                      for n, d, f in zip(kin.names, kin.deviation_deg, kin.flagged))
+        assert sorted((title, text, red) for title, text, red, _ in texts if text.endswith(" deg")) == want
+    bars = _drawn_texts("phase_bars", build)
+    assert len(bars) == 1  # one subject and side, two sessions
+    for section, texts, ticks in bars:
+        assert ticks and all(t == num(float(t)) for t in ticks), ticks  # plain numbers, no mathtext source
+        want = [num(limit) + (f" ({p.apd / limit:.1f} x)" if p.apd > limit else "")
+                for a in section.assessments for p, limit in zip(a.phases, a.score.apd_phase_threshold, strict=True)]
+        assert len(want) == 3 * len(section.assessments) == 6
+        assert [t for _, t, _, colour in texts if same_color(colour, _plots.PHASE_LIMIT)] == want
+
+
 def test_ratios_to_the_limit_read_as_words_not_false_precision():
     from gaitcli.report._words import times
 

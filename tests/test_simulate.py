@@ -271,3 +271,17 @@ def test_dataset_layout_no_contacts_and_noise(tmp_path):
     assert clean.shape[0] == len(frames)
     # noise is on: other joints are no longer exactly zero
     assert np.std(ja[:, joints.index("jL5S1"), 0]) == pytest.approx(1.0, rel=0.2)
+
+
+def test_trials_simulated_together_equal_each_alone():
+    """simulate_trials advances every leg of the batch at once; each trial is simulate_trial's of its own."""
+    specs = [("S1", 93, 1), ("S6", 140, 2)]
+    kw = dict(n_cycles=2, policy="sinusoid", constraints="end-effector", slope_deg=5.0)
+    together = sm.simulate_trials(specs, **kw)
+    assert len(together) == 2
+    for (subject, cadence, seed), trial in zip(specs, together, strict=True):
+        alone = sm.simulate_trial(subject, cadence, seed=seed, **kw)
+        assert (trial.name, trial.omega, trial.walking_speed_m_s) == (alone.name, alone.omega, alone.walking_speed_m_s)
+        for a, b in zip(_sides(trial), _sides(alone)):
+            for field in ("x", "u", "u_ts", "u_ns", "pi", "phase", "cycle", "heel_strike_frames", "toe_off_frames"):
+                np.testing.assert_array_equal(getattr(a, field), getattr(b, field))

@@ -17,6 +17,7 @@ import matplotlib
 matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.ticker  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from PIL import Image  # noqa: E402  (installed with matplotlib)
@@ -73,6 +74,13 @@ def _png(fig: Figure) -> bytes:
     return out.getvalue()
 
 
+def _log_axis(ax) -> None:
+    """A log-scale y axis whose tick labels are plain numbers (mathtext is off, :func:`_plain_text`)."""
+    ax.set_yscale("log")
+    ax.yaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(lambda v, _: _words.num(v)))
+    ax.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+
+
 def _style(ax) -> None:
     ax.spines[["top", "right"]].set_visible(False)
     ax.grid(True, axis="y", color="#EEEEEE", linewidth=0.8)
@@ -109,13 +117,19 @@ def phase_bars(section: SubjectSection, info: ModelInfo) -> Plot:
         if a.score.apd_phase_threshold:  # each phase's own limit, which the label uses (gaitcli.labels)
             ax.hlines(a.score.apd_phase_threshold, x[:-1] - width / 2, x[:-1] + width / 2, colors=PHASE_LIMIT,
                       linestyles=":", zorder=3, label="phase limit of the label" if j == 0 else None)
+            for xi, v, limit in zip(x[:-1], row[:-1], a.score.apd_phase_threshold):  # the headline's ratio
+                ax.annotate(_words.num(limit) + (f" ({v / limit:.1f} x)" if v > limit else ""),
+                            (xi + width / 2, limit), xytext=(2, 0), textcoords="offset points", ha="left",
+                            va="center", fontsize=6.5, color=PHASE_LIMIT, zorder=4,
+                            bbox={"boxstyle": "square,pad=0.1", "facecolor": "white", "alpha": 0.8,
+                                  "linewidth": 0})
         limits = [band.high if np.isfinite(band.sd_log) else np.inf for band in bands[:-1]] + [a.score.threshold]
         for xi, v, limit in zip(x, row, limits):
             above = v > limit
             ax.annotate(_words.num(v), (xi, v), xytext=(0, 2), textcoords="offset points", ha="center",
                         va="bottom", fontsize=7.5, color=ABOVE if above else "#222222",
                         fontweight="bold" if above else "normal")
-    ax.set_yscale("log")
+    _log_axis(ax)
     ax.set_ylim(bottom, max(finite) * 3.0)
     ax.set_xticks(range(len(bands)), labels, fontsize=8.5)
     ax.set_ylabel("APD (log scale)")
@@ -151,6 +165,25 @@ def _phase_lines(ax, starts: np.ndarray, colour: str, style: str) -> None:
             ax.axvline(s, color=colour, linestyle=style, linewidth=1.0)
 
 
+def _deviations(ax, kin, joint: str, edges: list[float]) -> None:
+    """The joint's kinematic features as printed deviations from healthy at this cadence (the label's numbers,
+    :mod:`gaitcli.labels`): each phase's mean at the foot of its phase, the excursion in the corner; bold red
+    beyond the healthy limit."""
+    for name, dev, flagged in zip(kin.names, kin.deviation_deg, kin.flagged):
+        part, _, what = name.partition(" ")
+        if part != joint or not np.isfinite(dev):
+            continue
+        style = {"color": ABOVE if flagged else "#555555", "fontweight": "bold" if flagged else "normal",
+                 "fontsize": 7.5}
+        if what == "excursion":
+            ax.text(0.02, 0.97, f"excursion {dev:+.0f} deg", ha="left", va="top", transform=ax.transAxes, **style)
+            continue
+        k = int(what.split()[1])
+        if k < len(edges) and np.isfinite(edges[k - 1]) and np.isfinite(edges[k]):
+            ax.text(0.5 * (edges[k - 1] + edges[k]), 0.03, f"{dev:+.0f} deg", ha="center", va="bottom",
+                    transform=ax.get_xaxis_transform(), **style)
+
+
 @_plain_text
 def curves(a: Assessment, info: ModelInfo, colour: str = SESSION_COLOURS[0]) -> Plot:
     """Hip and knee flexion over the normalised cycle: the person's cycles over the reference band."""
@@ -180,6 +213,8 @@ def curves(a: Assessment, info: ModelInfo, colour: str = SESSION_COLOURS[0]) -> 
             if np.isfinite(edges[k]) and np.isfinite(edges[k + 1]):
                 ax.text(0.5 * (edges[k] + edges[k + 1]), top, str(k + 1), ha="center", va="bottom", fontsize=8,
                         color=colour)
+        if kin is not None:
+            _deviations(ax, kin, name.split()[0].lower(), edges)
         _cycle_axis(ax, name, pad=12)
     _legend_below(fig, axes[0], ncol=2)
     return Plot(
@@ -192,7 +227,8 @@ def curves(a: Assessment, info: ModelInfo, colour: str = SESSION_COLOURS[0]) -> 
            + (f"; {kin.cycles_outside} cycles at cadences the reference never walked were not compared"
               if kin.cycles_outside else "") if kin is not None else "the healthy cohort's mean \u00b1 SD (grey)")
         + ". Dashed lines: where this person's phases start (numbers above); dotted grey: the healthy cohort's "
-        "phase starts.",
+        "phase starts." + (" Printed: this person's mean flexion in each phase and excursion minus healthy at this "
+                           "cadence, bold red beyond the healthy limit (the label's reason)." if kin is not None else ""),
     )
 
 
@@ -288,7 +324,7 @@ def trend(section: SubjectSection, info: ModelInfo) -> Plot:
                 label="APD with 95 % interval")
     for xi, v in zip(x, apd):
         ax.annotate(_words.num(v), (xi, v), xytext=(6, 4), textcoords="offset points", fontsize=8)
-    ax.set_yscale("log")
+    _log_axis(ax)
     span = [*low, *high, *limits] + ([info.overall.low, info.overall.high] if np.isfinite(info.overall.sd_log) else [])
     ax.set_ylim(min(span) / 1.6, max(span) * 1.6)
     ax.set_xticks(x, [a.title for a in section.assessments], fontsize=8.5)
