@@ -27,7 +27,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from gaitcli import __version__
 from gaitcli.errors import GaitDataError, GaitError, GaitUsageError
-from gaitcli.settings import CYCLE_S, EVENT_OFFSET_FRAMES, SG_ORDER, SG_WINDOW_S, Range
+from gaitcli.settings import CYCLE_S, EVENT_OFFSET_FRAMES, MIN_PHASE_CYCLES, SG_ORDER, SG_WINDOW_S, Range
 
 
 class OneLineGroup(typer.core.TyperGroup):
@@ -1116,7 +1116,7 @@ def personal(
     from gaitcli.dataset import resolve_inputs
     from gaitcli.io.tables import table_format, write_table
     from gaitcli.personal import trajectory_table
-    from gaitcli.scoring import MIN_CYCLES, load_model
+    from gaitcli.scoring import load_model
 
     table_format(out)
     files = resolve_inputs(inputs, manifest)
@@ -1126,7 +1126,7 @@ def personal(
         files = [dataclasses.replace(f, subject=subject) for f in files]
     with open_backend(1, None) as backend:
         legs, failures = analyse_files(files, model.side, model.pipeline, "read", backend)
-    table, skipped = trajectory_table(model, legs, MIN_CYCLES)
+    table, skipped = trajectory_table(model, legs, MIN_PHASE_CYCLES)
     for why in skipped:
         err.print(f"gait: {why}; no personal trajectory", markup=False)
     write_table(table, out)

@@ -37,7 +37,7 @@ from gaitcli.parallel import Backend, call, parallel_map
 from gaitcli.cycles import CycleBounds
 from gaitcli.kinematics import DerivativeFilter
 from gaitcli.pipeline import Pipeline
-from gaitcli.settings import declared
+from gaitcli.settings import MIN_PHASE_CYCLES, declared
 from gaitcli.rbf import MAX_KMEANS_POINTS, RBFBasis
 from gaitcli.samples import Samples, cycle_curves
 from gaitcli.threads import single_threaded_blas
@@ -49,9 +49,6 @@ POLICY_TARGETS = ("cohort", "step1")
 #: each subject against the others, so it needs at least two, and its spread (the threshold) needs
 #: at least two values.
 MIN_SUBJECTS = 2
-#: Fewest accepted cycles of a subject, side and phase for its Step-1 fit (the cross-validation of the
-#: number of RBFs needs whole cycles in every fold); scoring needs the same (:data:`gaitcli.scoring.MIN_CYCLES`).
-MIN_STEP1_CYCLES = 3
 #: Step 2 counts as identified when its rank reaches this fraction of the rank the same features
 #: would have without constraints (``rank_free``): 1 when the constraints vary enough, about 0.5 when
 #: every sample shows the same single constraint row of the two DOFs (Sec. 4.3.3).
@@ -236,7 +233,7 @@ class ReferenceModel:
         step1 = [r for r in step1 if r.groups]
         if len(step1) < MIN_SUBJECTS:
             raise GaitDataError(
-                f"training needs at least {MIN_SUBJECTS} healthy subjects with at least {MIN_STEP1_CYCLES} accepted "
+                f"training needs at least {MIN_SUBJECTS} healthy subjects with at least {MIN_PHASE_CYCLES} accepted "
                 f"cycles in every phase of a leg, found {len(step1)}"
             )
         parts = [p for p in parts if p.subject in {r.subject for r in step1}]
@@ -840,7 +837,7 @@ class Step1Task:
     the subject's share of the cohort constraint, and whether the subject's
     own data identify it (several speeds).
 
-    A (side, phase) subset with fewer than :data:`MIN_STEP1_CYCLES` accepted
+    A (side, phase) subset with fewer than :data:`MIN_PHASE_CYCLES` accepted
     cycles is left out with a note (an overground walk gives 1-3 cycles per
     side); a side is calibrated only when all ``n_phases`` phases were fitted.
     """
@@ -856,9 +853,9 @@ class Step1Task:
         keys, subsets = [], []
         for subject, side, k in samples.groups():
             sub = samples.subset(subject, side, k)
-            if sub.n_cycles() < MIN_STEP1_CYCLES:
+            if sub.n_cycles() < MIN_PHASE_CYCLES:
                 notes.append(f"subject {subject!r} {side} phase {k}: {sub.n_cycles()} accepted cycles, fewer than "
-                             f"{MIN_STEP1_CYCLES}; left out of Step 1")
+                             f"{MIN_PHASE_CYCLES}; left out of Step 1")
                 continue
             keys.append((subject, side, k))
             subsets.append(sub)

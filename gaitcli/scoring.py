@@ -36,12 +36,11 @@ from gaitcli.personal import PersonalReference, personal_reference  # issue #22
 from gaitcli.phases import phase_names
 from gaitcli.pipeline import LegCycles, Pipeline, cycles_table
 from gaitcli.samples import Samples, collect_samples, cycle_curves
+from gaitcli.settings import MIN_PHASE_CYCLES
 
 if TYPE_CHECKING:
     import pandas as pd
 
-#: Minimum accepted cycles per phase for a subject to be scored.
-MIN_CYCLES = 3
 #: Points of the normalised cycle (0-100 %) of the curves in a score row.
 CURVE_POINTS = 101
 #: Decimals of the curve values (degrees) written to score rows.
@@ -797,7 +796,7 @@ def kinematic_deviation(model: ReferenceModel, samples: Samples) -> KinematicDev
 
 
 def assessment_problem(model: ReferenceModel, samples: Samples,
-                       min_cycles: int = MIN_CYCLES) -> tuple[str, str] | None:
+                       min_cycles: int = MIN_PHASE_CYCLES) -> tuple[str, str] | None:
     """Why ``samples`` (one subject and side, some accepted cycles) cannot give a valid APD, else None.
 
     Returns ``(reason, advice)`` when a phase has fewer than ``min_cycles``
@@ -910,7 +909,7 @@ class _Ready:
 
 
 def score_legs(model: ReferenceModel, legs: list[LegCycles], *, by: str = "subject", seed: int = 0,
-               min_cycles: int = MIN_CYCLES, model_sha256: str = "", backend: Backend | None = None,
+               min_cycles: int = MIN_PHASE_CYCLES, model_sha256: str = "", backend: Backend | None = None,
                sides: tuple[str, ...] | None = None) -> list[SubjectScore | NotAssessable]:
     """One score per subject, side (and ``by`` group), in sorted order.
 

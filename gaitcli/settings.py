@@ -70,6 +70,10 @@ CYCLE_S = Range(0.0, 60.0, open_lo=True, unit="s")
 #: Hand-set event offset (:class:`gaitcli.pipeline.Pipeline`), frames (8 s at 120 Hz: several cycles).
 EVENT_OFFSET_FRAMES = Range(-1000, 1000, integer=True, unit="frames")
 
+#: Fewest accepted cycles of a subject, side and phase, one rule for training and scoring: a Step-1 fit needs them
+#: (the cross-validation of the number of RBFs needs whole cycles in every fold), and so does a leg to be scored.
+MIN_PHASE_CYCLES = 3
+
 
 def ranged(default: Any, rng: Range) -> Any:
     """A dataclass field with ``default`` whose values are declared by ``rng``."""
