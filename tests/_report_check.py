@@ -54,7 +54,7 @@ class Figure:
 def read_bars(fig) -> Figure:
     """Read a single-session APD-per-phase figure back from its artists."""
     (ax,) = fig.axes
-    labels = [t.get_text() for t in ax.get_xticklabels()]
+    labels = [t.get_text().replace("\n", " ") for t in ax.get_xticklabels()]  # long phase names wrap
     bands, tops = {}, {}
     for r in ax.patches:
         centre = round(r.get_x() + r.get_width() / 2)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import functools
 import io
+import textwrap
 from dataclasses import dataclass
 
 import matplotlib
@@ -92,7 +93,7 @@ def phase_bars(section: SubjectSection, info: ModelInfo) -> Plot:
     """APD per phase and overall (bars, one per session) over the healthy bands, log scale."""
     assessments = section.assessments
     bands = (*info.bands, info.overall)
-    labels = [f"{b.phase}: {b.name}" for b in info.bands] + ["overall APD"]
+    labels = [textwrap.fill(f"{b.phase}: {b.name}", 18) for b in info.bands] + ["overall APD"]  # 2 lines at most
     fig, ax = plt.subplots(figsize=(7.6, 3.6), layout="constrained")
     n = len(assessments)
     width = 0.7 / n
