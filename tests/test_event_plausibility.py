@@ -305,3 +305,18 @@ def test_feet_that_never_rest_fail_the_still_foot_check(treadmill):
     assert check.checked == ("stance share", "still foot", "alternation")
     assert check.reason == ("no walking speed over the ground (below 0.1 m/s: standing, stepping in place, or feet "
                             "that slide with the body)")
+
+
+def test_foot_speed_is_kept_for_the_last_two_legs(treadmill):
+    """The still-foot check and the velocity detector ask for a leg's speed in turn: the second call returns the
+    first's (read-only) array; another leg, or the same arrays in a new leg object, are computed afresh."""
+    from gaitcli.events._velocity import _RECENT_LEGS, _foot_speed, foot_speed
+
+    left, right = treadmill["left"], treadmill["right"]
+    first = foot_speed(left)
+    assert foot_speed(left) is first and not first.flags.writeable
+    np.testing.assert_array_equal(first, _foot_speed(left, 10.0, 0.1, 0.05))
+    assert foot_speed(left, cutoff_hz=8.0) is not first  # other settings: not the kept result
+    copy = dataclasses.replace(left)
+    assert foot_speed(copy) is not first and np.array_equal(foot_speed(copy), first)
+    assert _RECENT_LEGS == 2 and foot_speed(right) is foot_speed(right)

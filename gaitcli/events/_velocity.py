@@ -13,6 +13,7 @@ pathological gait. Gait & Posture 39(1):472-477.
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -54,21 +55,24 @@ def foot_speed(leg: LegKinematics, *, cutoff_hz: float = 10.0, min_speed_m_s: fl
     :mod:`gaitcli.events._plausibility` ask for the same leg's speed in turn.
     """
     key = (id(leg), cutoff_hz, min_speed_m_s, ground_bin_m_s)
-    hit = _recent.get(key)
+    with _recent_lock:
+        hit = _recent.get(key)
     if hit is not None and hit[0] is leg:
         return hit[1]
     speed = _foot_speed(leg, cutoff_hz, min_speed_m_s, ground_bin_m_s)
     if speed is not None:
         speed.flags.writeable = False
-    _recent[key] = (leg, speed)
-    while len(_recent) > _RECENT_LEGS:
-        _recent.pop(next(iter(_recent)))
+    with _recent_lock:  # tasks of a threaded worker (dask) share the module
+        _recent[key] = (leg, speed)
+        while len(_recent) > _RECENT_LEGS:
+            del _recent[next(iter(_recent))]
     return speed
 
 
 #: Legs whose :func:`foot_speed` is kept (both legs of one recording).
 _RECENT_LEGS = 2
 _recent: dict[tuple, tuple[LegKinematics, np.ndarray | None]] = {}
+_recent_lock = threading.Lock()
 
 
 def _foot_speed(leg: LegKinematics, cutoff_hz: float, min_speed_m_s: float, ground_bin_m_s: float) -> np.ndarray | None:
