@@ -23,7 +23,6 @@ from gaitcli.pipeline import LegCycles, Pipeline
 from gaitcli.recording import Recording
 from gaitcli.samples import Samples, collect_samples
 from gaitcli.scoring import SubjectScore, assessment_problem, load_model, score_subject
-from gaitcli.settings import MIN_PHASE_CYCLES
 
 #: Event detectors that need data an MVN stream does not carry.
 NOT_STREAMED = {"contacts": "foot contacts", "file": "stored events", "forceplate": "force plates"}
@@ -140,7 +139,7 @@ def join_samples(parts: list[Samples], subject: str) -> Samples:
 def not_assessable(pipeline: LivePipeline, samples: Samples) -> str | None:
     """Why the samples cannot be scored yet, as ``gait score`` decides (:func:`gaitcli.scoring.assessment_problem`:
     too few cycles per phase, or too few at the reference's speeds), or None."""
-    problem = assessment_problem(pipeline.model, samples, MIN_PHASE_CYCLES)
+    problem = assessment_problem(pipeline.model, samples)
     return None if problem is None else problem[0]
 
 
